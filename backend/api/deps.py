@@ -1,0 +1,43 @@
+"""Annotated dependency aliases, so route signatures stay one line."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from typing import Annotated
+
+from fastapi import Depends, Request
+from sqlalchemy.orm import Session
+
+from backend.analytics.db import AnalyticsDB
+from backend.core.settings import Settings, get_settings
+from backend.db.session import session_factory
+
+
+def get_db(request: Request) -> Iterator[Session]:
+    """A metadata DB session for one request; the request boundary commits."""
+    settings: Settings = request.app.state.settings
+    db = session_factory(settings.sqlalchemy_url)()
+    try:
+        yield db
+        db.commit()
+    except BaseException:
+        db.rollback()
+        raise
+    finally:
+        db.close()
+
+
+def get_analytics(request: Request) -> AnalyticsDB:
+    """The API process's single DuckDB owner."""
+    return request.app.state.analytics  # type: ignore[no-any-return]
+
+
+def get_app_settings(request: Request) -> Settings:
+    return request.app.state.settings  # type: ignore[no-any-return]
+
+
+DbSession = Annotated[Session, Depends(get_db)]
+Analytics = Annotated[AnalyticsDB, Depends(get_analytics)]
+SettingsDep = Annotated[Settings, Depends(get_app_settings)]
+
+__all__ = ["Analytics", "DbSession", "SettingsDep", "get_settings"]
