@@ -23,7 +23,9 @@ class Settings(BaseSettings):
         validation_alias=AliasChoices("DATABASE_URL", "EGOCART_DATABASE_URL"),
         description="SQLAlchemy URL of the metadata DB; empty means SQLite in data_dir",
     )
-    analytics_path: Path | None = Field(None, description="DuckDB file; default data_dir/analytics.duckdb")
+    analytics_path: Path | None = Field(
+        None, description="DuckDB file; default data_dir/analytics.duckdb"
+    )
     host: str = "127.0.0.1"
     port: int = 8000
     public_url: str = ""

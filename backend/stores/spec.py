@@ -80,4 +80,6 @@ class StoreSpec(BaseModel):
 
     def dump(self, path: Path) -> None:
         """Write store.json with stable formatting (same input, same bytes)."""
-        Path(path).write_text(json.dumps(self.model_dump(mode="json"), indent=2, sort_keys=True) + "\n")
+        Path(path).write_text(
+            json.dumps(self.model_dump(mode="json"), indent=2, sort_keys=True) + "\n"
+        )

@@ -1,0 +1,127 @@
+"""The FastAPI application: routers, the DuckDB owner, the ingest loop, the built frontend."""
+
+from __future__ import annotations
+
+import importlib
+import logging
+import threading
+from collections.abc import AsyncIterator
+from contextlib import asynccontextmanager
+from pathlib import Path
+
+from fastapi import APIRouter, FastAPI
+from fastapi.responses import FileResponse, HTMLResponse
+from fastapi.staticfiles import StaticFiles
+
+from backend.analytics.db import AnalyticsDB
+from backend.core.settings import REPO_ROOT, Settings, get_settings
+from backend.sessions.service import ingest_written_sessions
+
+log = logging.getLogger("egocart.api")
+FRONTEND_DIST = REPO_ROOT / "frontend" / "dist"
+
+ROUTERS = [
+    "backend.api.health",
+    "backend.stores.endpoints",
+    "backend.videos.endpoints",
+    "backend.jobs.endpoints",
+    "backend.sessions.endpoints",
+    "backend.analytics.endpoints",
+]
+
+MINIMAL_PAGE = """<!doctype html><html lang="en"><head><meta charset="utf-8">
+<title>EgoCart Analytics</title></head><body><main><h1>EgoCart Analytics</h1>
+<p>The API is running. The web app is not built yet: run <code>make frontend</code>.</p>
+<p><a href="/api/docs">API documentation</a></p></main></body></html>"""
+
+
+class IngestLoop:
+    """Background thread: load finished trajectories into DuckDB (this process owns it)."""
+
+    def __init__(self, settings: Settings, analytics: AnalyticsDB) -> None:
+        self.settings, self.analytics = settings, analytics
+        self._stop = threading.Event()
+        self._wake = threading.Event()
+        self._thread = threading.Thread(target=self._run, name="ingest", daemon=True)
+
+    def start(self) -> None:
+        self._thread.start()
+
+    def wake(self) -> None:
+        self._wake.set()
+
+    def stop(self) -> None:
+        self._stop.set()
+        self._wake.set()
+        self._thread.join(timeout=10)
+
+    def run_once(self) -> int:
+        return ingest_written_sessions(
+            self.settings.sqlalchemy_url, self.analytics, data_dir=self.settings.data_dir
+        )
+
+    def _run(self) -> None:
+        while not self._stop.is_set():
+            try:
+                self.run_once()
+            except Exception:
+                log.exception("ingest pass failed")
+            self._wake.wait(self.settings.ingest_poll_seconds)
+            self._wake.clear()
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """Build the app; settings default to the environment's."""
+    settings = settings or get_settings()
+    settings.check_production()
+
+    @asynccontextmanager
+    async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        settings.ensure_dirs()
+        analytics = AnalyticsDB(settings.duckdb_path)
+        app.state.analytics = analytics
+        loop = IngestLoop(settings, analytics)
+        app.state.ingest = loop
+        loop.start()
+        try:
+            yield
+        finally:
+            loop.stop()
+            analytics.close()
+
+    app = FastAPI(
+        title="EgoCart Analytics",
+        version="0.1.0",
+        openapi_url="/api/openapi.json",
+        docs_url="/api/docs",
+        redoc_url=None,
+        lifespan=lifespan,
+    )
+    app.state.settings = settings
+    for module in ROUTERS:
+        try:
+            router: APIRouter = importlib.import_module(module).router
+        except ModuleNotFoundError as exc:
+            if exc.name != module:
+                raise
+            continue
+        app.include_router(router)
+    _mount_frontend(app, FRONTEND_DIST)
+    return app
+
+
+def _mount_frontend(app: FastAPI, dist: Path) -> None:
+    index = dist / "index.html"
+    if (dist / "assets").is_dir():
+        app.mount("/assets", StaticFiles(directory=dist / "assets"), name="assets")
+
+    @app.get("/{path:path}", include_in_schema=False, response_model=None)
+    def spa(path: str) -> FileResponse | HTMLResponse:
+        if path.startswith("api/"):
+            return HTMLResponse("not found", status_code=404)
+        candidate = (dist / path).resolve()
+        if path and candidate.is_file() and dist.resolve() in candidate.parents:
+            return FileResponse(candidate)
+        if index.is_file():
+            return FileResponse(index)
+        return HTMLResponse(MINIMAL_PAGE)

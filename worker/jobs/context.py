@@ -1,0 +1,25 @@
+"""What a job handler sees: its job, the settings, progress reporting and cancellation."""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+
+from backend.core.settings import Settings
+from backend.jobs.queue import ClaimedJob, JobQueue
+
+
+@dataclass
+class JobContext:
+    job: ClaimedJob
+    worker_id: str
+    settings: Settings
+    queue: JobQueue
+    _last_progress: float = field(default=0.0, repr=False)
+
+    def progress(self, percent: float, stage: str, *, force: bool = False) -> None:
+        """Report progress; throttled to a few writes per second."""
+        now = time.monotonic()
+        if force or now - self._last_progress >= 0.25:
+            self._last_progress = now
+            self.queue.set_progress(self.job.id, self.worker_id, percent, stage)

@@ -1,0 +1,97 @@
+"""Probe an untrusted video: magic bytes first, then OpenCV, then sanity limits."""
+
+from __future__ import annotations
+
+from dataclasses import asdict, dataclass
+from pathlib import Path
+
+import cv2
+
+from backend.videos.sniff import ALLOWED_CONTAINERS, describe_unknown, sniff_container
+
+# FourCCs as OpenCV's FFmpeg backend reports them, for codecs this build decodes.
+ALLOWED_CODECS = {
+    "avc1": "h264",
+    "h264": "h264",
+    "H264": "h264",
+    "mp4v": "mpeg4",
+    "MP4V": "mpeg4",
+    "FMP4": "mpeg4",
+    "XVID": "mpeg4",
+    "xvid": "mpeg4",
+    "DIVX": "mpeg4",
+    "MJPG": "mjpeg",
+    "mjpg": "mjpeg",
+    "VP80": "vp8",
+    "vp08": "vp8",
+    "VP90": "vp9",
+    "vp09": "vp9",
+}
+
+
+class VideoRejected(ValueError):
+    """The file is not a video this product can localize; the message says why."""
+
+
+@dataclass(frozen=True)
+class VideoInfo:
+    container: str
+    codec: str
+    fps: float
+    frame_count: int
+    width: int
+    height: int
+    duration_s: float
+
+    def as_dict(self) -> dict[str, object]:
+        return asdict(self)
+
+
+def _fourcc(cap: cv2.VideoCapture) -> str:
+    code = int(cap.get(cv2.CAP_PROP_FOURCC))
+    return "".join(chr((code >> (8 * i)) & 0xFF) for i in range(4)).strip("\x00")
+
+
+def probe(
+    path: Path, *, max_pixels: int = 3840 * 2160, max_seconds: float = 4 * 3600.0
+) -> VideoInfo:
+    """Describe a video, or raise VideoRejected with a reason a person understands."""
+    path = Path(path)
+    with open(path, "rb") as fh:
+        head = fh.read(64)
+    container = sniff_container(head)
+    if container is None or container not in ALLOWED_CONTAINERS:
+        raise VideoRejected(f"not a supported video: {describe_unknown(head)}")
+    cap = cv2.VideoCapture(str(path), cv2.CAP_FFMPEG)
+    try:
+        if not cap.isOpened():
+            raise VideoRejected("the video could not be opened (damaged or truncated file?)")
+        codec_tag = _fourcc(cap)
+        width = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH))
+        height = int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
+        fps = float(cap.get(cv2.CAP_PROP_FPS) or 0.0)
+        count = int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
+        if width <= 0 or height <= 0:
+            raise VideoRejected("the file has no video stream")
+        if width * height > max_pixels:
+            raise VideoRejected(
+                f"resolution {width}x{height} is larger than the limit of {max_pixels} pixels"
+            )
+        codec = ALLOWED_CODECS.get(codec_tag)
+        if codec is None:
+            raise VideoRejected(
+                f"unsupported video codec {codec_tag!r}; use H.264, MPEG-4, MJPEG, VP8 or VP9"
+            )
+        if not (0.5 <= fps <= 240):
+            raise VideoRejected(f"implausible frame rate {fps:.3g} fps")
+        duration = count / fps if count > 0 else 0.0
+        if duration > max_seconds:
+            raise VideoRejected(
+                f"the video claims {duration / 3600:.1f} h, longer than the limit of {max_seconds / 3600:.1f} h"
+            )
+        ok, frame = cap.read()
+        if not ok or frame is None:
+            raise VideoRejected("no frame could be decoded (damaged or truncated file?)")
+    finally:
+        cap.release()
+    return VideoInfo(container, codec, fps, count, width, height, duration)
