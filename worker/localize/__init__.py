@@ -1,0 +1,1 @@
+"""Localization: backbone features, pose/zone heads, retrieval and the sequence smoother."""

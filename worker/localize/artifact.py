@@ -1,0 +1,90 @@
+"""A model version directory: heads, retrieval index, the store it was trained for, metrics."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from backend.stores.spec import StoreSpec
+from worker.localize.errors import LocalizationError
+from worker.localize.model import PoseModel
+from worker.localize.retrieval import RetrievalIndex
+from worker.localize.smoother import SmootherParams
+
+HEADS = "heads.pt"
+INDEX = "index.npz"
+STORE = "store.json"
+CONFIG = "config.json"
+METRICS = "metrics.json"
+
+
+@dataclass
+class ModelArtifact:
+    """Everything `localize_video` needs, loaded from one directory."""
+
+    path: Path
+    pose: PoseModel
+    index: RetrievalIndex
+    store: StoreSpec
+    config: dict[str, Any]
+    metrics: dict[str, Any]
+
+    @property
+    def input_hw(self) -> tuple[int, int]:
+        h, w = self.config["input_hw"]
+        return (int(h), int(w))
+
+    @property
+    def smoother_params(self) -> SmootherParams:
+        return SmootherParams(**self.config["smoother"])
+
+    @property
+    def grid_res(self) -> float:
+        return float(self.config.get("grid_res_m", 0.5))
+
+
+def save_artifact(
+    path: Path,
+    *,
+    pose: PoseModel,
+    index: RetrievalIndex,
+    store: StoreSpec,
+    config: dict[str, Any],
+    metrics: dict[str, Any],
+) -> Path:
+    path = Path(path)
+    path.mkdir(parents=True, exist_ok=True)
+    torch.save(pose.state(), path / HEADS)
+    index.save(str(path / INDEX))
+    store.dump(path / STORE)
+    (path / CONFIG).write_text(json.dumps(config, indent=2, sort_keys=True) + "\n")
+    (path / METRICS).write_text(json.dumps(metrics, indent=2, sort_keys=True) + "\n")
+    return path
+
+
+def load_artifact(path: Path) -> ModelArtifact:
+    """Load a model directory, or raise LocalizationError saying what is missing."""
+    path = Path(path)
+    if not path.is_dir():
+        raise LocalizationError(
+            f"model directory not found: {path}; train one with `egocart train`"
+        )
+    missing = [n for n in (HEADS, INDEX, STORE, CONFIG) if not (path / n).exists()]
+    if missing:
+        raise LocalizationError(
+            f"model directory {path} is incomplete (missing {', '.join(missing)})"
+        )
+    state = torch.load(path / HEADS, map_location="cpu", weights_only=False)
+    metrics = json.loads((path / METRICS).read_text()) if (path / METRICS).exists() else {}
+    return ModelArtifact(
+        path=path,
+        pose=PoseModel.from_state(state),
+        index=RetrievalIndex.load(str(path / INDEX)),
+        store=StoreSpec.load(path / STORE),
+        config=json.loads((path / CONFIG).read_text()),
+        metrics=metrics,
+    )

@@ -1,0 +1,83 @@
+"""One store model at inference: features, single-frame methods, retrieval and the smoother."""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+import torch
+
+from worker.localize.artifact import ModelArtifact
+from worker.localize.backbone import FeatureExtractor, embed, retrieval_embedding
+from worker.localize.geometry import StoreGrid, rasterize
+from worker.localize.model import PosePredictions
+from worker.localize.retrieval import nn_temporal, resolve_temporal
+from worker.localize.smoother import Observations, SequenceSmoother, SmoothedTrack
+
+N_CANDIDATES = 8
+
+
+@dataclass
+class FrameEstimates:
+    """Every method's per-frame answer for one sequence of frames."""
+
+    pose: PosePredictions
+    knn_xy: np.ndarray
+    knn_uv: np.ndarray
+    temporal_xy: np.ndarray
+    temporal_uv: np.ndarray
+    smoothed: SmoothedTrack | None
+
+
+class Localizer:
+    """Loads the backbone once; reuse it for many videos of the same store."""
+
+    def __init__(self, artifact: ModelArtifact, extractor: FeatureExtractor | None = None) -> None:
+        torch.set_num_threads(max(1, min(torch.get_num_threads(), 2)))
+        self.art = artifact
+        self.extractor = extractor or FeatureExtractor()
+        self.grid: StoreGrid = rasterize(artifact.store, artifact.grid_res)
+        self._smoothers: dict[float, SequenceSmoother] = {}
+
+    def features(self, frames: Sequence[np.ndarray], batch_size: int = 64) -> np.ndarray:
+        return embed(self.extractor, frames, self.art.input_hw, batch_size)
+
+    def smoother(self, dt: float) -> SequenceSmoother:
+        key = round(dt, 4)
+        if key not in self._smoothers:
+            self._smoothers[key] = SequenceSmoother(self.grid, self.art.smoother_params, dt)
+        return self._smoothers[key]
+
+    def observations(self, feats: np.ndarray) -> tuple[PosePredictions, Observations, np.ndarray]:
+        """Single-frame predictions plus the smoother's inputs; also returns top-k indices."""
+        pose = self.art.pose.predict(feats)
+        q = retrieval_embedding(feats)
+        idx, sim = self.art.index.knn(q, N_CANDIDATES)
+        obs = Observations(
+            reg_xy=pose.xy,
+            reg_uv=pose.uv,
+            zone_prob=pose.zone_prob,
+            cand_xy=self.art.index.xy[idx],
+            cand_uv=self.art.index.uv[idx],
+            cand_sim=sim,
+        )
+        return pose, obs, idx
+
+    def smooth(self, obs: Observations, dt: float) -> SmoothedTrack:
+        return self.smoother(dt).run(obs)
+
+    def all_methods(self, feats: np.ndarray, dt: float, radius_m: float = 4.0) -> FrameEstimates:
+        """Every method of the benchmark on one continuous run of frames."""
+        pose, obs, idx = self.observations(feats)
+        top1 = idx[:, 0]
+        chosen = nn_temporal(self.art.index, retrieval_embedding(feats), radius_m)
+        txy, tuv = resolve_temporal(self.art.index, chosen)
+        return FrameEstimates(
+            pose=pose,
+            knn_xy=self.art.index.xy[top1],
+            knn_uv=self.art.index.uv[top1],
+            temporal_xy=txy,
+            temporal_uv=tuv,
+            smoothed=self.smooth(obs, dt),
+        )

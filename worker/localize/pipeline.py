@@ -1,0 +1,160 @@
+"""The worker's localize job: decode at N fps, batch, infer, smooth, return trajectory rows.
+
+`localize_video` fills every POINT_SCHEMA column except `session_id` and `ts` (left null for
+the caller, who knows the session and its start time); `store_id` is the store's slug and
+`source` is "localized". frame_index is the source video frame index, t seconds from video start.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+
+from backend.stores.spec import StoreSpec
+from backend.trajectories.schema import POINT_SCHEMA
+from worker.localize.artifact import load_artifact
+from worker.localize.errors import LocalizationError
+from worker.localize.localizer import Localizer
+from worker.localize.video import decode_sampled
+
+ProgressFn = Callable[[float, str], None]
+
+
+def _silent(percent: float, stage: str) -> None:
+    pass
+
+
+@lru_cache(maxsize=4)
+def _cached_localizer(model_dir: str, mtime: float) -> Localizer:
+    return Localizer(load_artifact(Path(model_dir)))
+
+
+def get_localizer(model_dir: Path) -> Localizer:
+    """A Localizer for a model directory, reused while the directory is unchanged."""
+    p = Path(model_dir)
+    if not p.is_dir():
+        raise LocalizationError(
+            f"no localization model at {p}: train one for this store with `egocart train`"
+        )
+    return _cached_localizer(str(p.resolve()), p.stat().st_mtime)
+
+
+def _check_store(store: StoreSpec, model_store: StoreSpec) -> None:
+    if len(store.zones) != len(model_store.zones):
+        raise LocalizationError(
+            f"the model was trained for store {model_store.slug!r} with {len(model_store.zones)} zones, "
+            f"but store {store.slug!r} has {len(store.zones)}; retrain the store's model"
+        )
+
+
+def points_table(
+    frame_index: np.ndarray,
+    t: np.ndarray,
+    xy: np.ndarray,
+    uv: np.ndarray,
+    zone_id: np.ndarray,
+    zone_conf: np.ndarray,
+    sigma: np.ndarray,
+    store_id: str,
+    source: str = "localized",
+) -> pa.Table:
+    """Trajectory rows in POINT_SCHEMA (session_id and ts null)."""
+    n = len(frame_index)
+    uvn = uv / np.maximum(np.linalg.norm(uv, axis=1, keepdims=True), 1e-12)
+    heading = np.degrees(np.arctan2(uvn[:, 1], uvn[:, 0]))
+    heading = np.where(heading <= -180.0, 180.0, heading)
+    cols = {
+        "session_id": pa.nulls(n, pa.string()),
+        "store_id": pa.array([store_id] * n, pa.string()),
+        "frame_index": pa.array(np.asarray(frame_index, np.int32)),
+        "t": pa.array(np.asarray(t, np.float64)),
+        "ts": pa.nulls(n, pa.timestamp("us", tz="UTC")),
+        "x": pa.array(xy[:, 0].astype(np.float32)),
+        "y": pa.array(xy[:, 1].astype(np.float32)),
+        "u": pa.array(uvn[:, 0].astype(np.float32)),
+        "v": pa.array(uvn[:, 1].astype(np.float32)),
+        "heading_deg": pa.array(heading.astype(np.float32)),
+        "zone_id": pa.array(np.asarray(zone_id, np.int16)),
+        "zone_confidence": pa.array(np.asarray(zone_conf, np.float32)),
+        "position_sigma_m": pa.array(np.asarray(sigma, np.float32)),
+        "source": pa.array([source] * n, pa.string()),
+    }
+    return pa.table(cols, schema=POINT_SCHEMA)
+
+
+def localize_video_timed(
+    video_path: Path,
+    *,
+    store: StoreSpec,
+    model_dir: Path,
+    sample_fps: float,
+    progress: ProgressFn = _silent,
+    batch_size: int = 64,
+) -> tuple[pa.Table, dict[str, float]]:
+    """localize_video plus the seconds spent in each stage."""
+    if sample_fps <= 0:
+        raise LocalizationError(f"sample rate must be positive, got {sample_fps}")
+    loc = get_localizer(model_dir)
+    _check_store(store, loc.art.store)
+    times: dict[str, float] = {}
+    t0 = time.perf_counter()
+    progress(0.0, "decode")
+    dec = decode_sampled(
+        Path(video_path), sample_fps, loc.art.input_hw, lambda f: progress(30.0 * f, "decode")
+    )
+    times["decode"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    progress(30.0, "infer")
+    n = len(dec.frames)
+    feats = np.empty((n, 0), np.float32)
+    chunks = []
+    for s in range(0, n, batch_size):
+        chunks.append(loc.features(dec.frames[s : s + batch_size], batch_size))
+        progress(30.0 + 50.0 * min(1.0, (s + batch_size) / n), "infer")
+    feats = np.concatenate(chunks)
+    _, obs, _ = loc.observations(feats)
+    times["infer"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    progress(80.0, "smooth")
+    # Sampling is uniform in time, so one step is 1/sample_fps (or the video's own step if slower).
+    dt = float(np.median(np.diff(dec.t))) if n > 1 else 1.0 / sample_fps
+    track = loc.smooth(obs, dt)
+    times["smooth"] = time.perf_counter() - t0
+
+    t0 = time.perf_counter()
+    progress(95.0, "write")
+    table = points_table(
+        dec.frame_index,
+        dec.t,
+        track.xy,
+        track.uv,
+        track.zone_id,
+        track.zone_confidence,
+        track.position_sigma_m,
+        store.slug,
+    )
+    times["write"] = time.perf_counter() - t0
+    progress(100.0, "write")
+    return table, times
+
+
+def localize_video(
+    video_path: Path,
+    *,
+    store: StoreSpec,
+    model_dir: Path,
+    sample_fps: float,
+    progress: ProgressFn,
+) -> pa.Table:
+    """Trajectory of one video with the store's model (see the module docstring for columns)."""
+    table, _ = localize_video_timed(
+        video_path, store=store, model_dir=model_dir, sample_fps=sample_fps, progress=progress
+    )
+    return table

@@ -1,0 +1,240 @@
+"""Sequence smoother: an HMM over free-space cells x heading bins, solved by forward-backward.
+
+Observations per frame: the PoseNet regression (position, heading), the top-k retrieval
+candidates (weighted by similarity) and the zone classifier's probabilities. The motion model is
+a cart's speed and turn-rate limits; cells inside shelves have zero probability. The state lives
+on a grid [heading, row, col]; one motion step is a circular heading blur followed by a depthwise
+2D convolution whose kernel, per heading bin, spreads mass forward along that heading.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from worker.localize.geometry import StoreGrid
+
+
+@dataclass
+class SmootherParams:
+    """Tunable constants; the sigmas are usually calibrated on validation frames by training."""
+
+    n_heading: int = 24
+    max_speed_mps: float = 1.6
+    max_turn_dps: float = 120.0
+    motion_sigma_m: float = 0.25
+    sigma_reg_m: float = 1.0
+    sigma_ret_m: float = 0.8
+    kappa_reg: float = 6.0  # von Mises concentration of the regressed heading
+    kappa_ret: float = 4.0
+    w_reg: float = 0.5
+    w_ret: float = 0.5
+    retrieval_temperature: float = 0.02  # softmax temperature over cosine similarities
+    floor: float = 1e-3  # uniform part of the emission: an outlier frame never zeroes the truth
+    zone_power: float = 0.5
+    zone_floor: float = 0.02
+    refine_radius_m: float = 1.5
+    block_frames: int = 600
+
+    def to_dict(self) -> dict[str, float]:
+        return asdict(self)
+
+
+@dataclass
+class Observations:
+    """Per-frame inputs to the smoother (T frames, K retrieval candidates, Z zones)."""
+
+    reg_xy: np.ndarray  # [T, 2]
+    reg_uv: np.ndarray  # [T, 2]
+    zone_prob: np.ndarray  # [T, Z]
+    cand_xy: np.ndarray  # [T, K, 2]
+    cand_uv: np.ndarray  # [T, K, 2]
+    cand_sim: np.ndarray  # [T, K] cosine similarities
+
+
+@dataclass
+class SmoothedTrack:
+    """Per-frame smoother output."""
+
+    xy: np.ndarray  # [T, 2]
+    uv: np.ndarray  # [T, 2] unit
+    zone_id: np.ndarray  # [T]
+    zone_confidence: np.ndarray  # [T]
+    position_sigma_m: np.ndarray  # [T]
+
+
+class SequenceSmoother:
+    """Forward-backward over one store's grid; build once per store, run per video."""
+
+    def __init__(self, grid: StoreGrid, params: SmootherParams, dt: float) -> None:
+        self.grid, self.p, self.dt = grid, params, float(dt)
+        h = params.n_heading
+        self.theta = torch.arange(h, dtype=torch.float32) * (2 * math.pi / h)
+        self.dirs = torch.stack([torch.cos(self.theta), torch.sin(self.theta)], 1)  # [H, 2]
+        self.free = torch.from_numpy(grid.free.astype(np.float32))
+        gx, gy = grid.centers()
+        self.gx, self.gy = torch.from_numpy(gx), torch.from_numpy(gy)
+        self.zone_flat = torch.from_numpy(grid.zone.astype(np.int64)).reshape(-1)
+        self.kernel = self._motion_kernel()  # [H, 1, k, k], as a true convolution (flipped)
+        self.pad = self.kernel.shape[-1] // 2
+        self.head_kernel = self._heading_kernel()
+
+    def _motion_kernel(self) -> torch.Tensor:
+        p, res = self.p, self.grid.res
+        step = p.max_speed_mps * self.dt
+        sigma = max(p.motion_sigma_m, 0.5 * res)
+        r = math.ceil((step + 2.5 * sigma) / res)
+        offs = torch.arange(-r, r + 1, dtype=torch.float32) * res
+        dy, dx = torch.meshgrid(offs, offs, indexing="ij")
+        speeds = torch.linspace(0.0, step, 9)
+        ks = []
+        for d in self.dirs:
+            cx = speeds[:, None, None] * d[0]
+            cy = speeds[:, None, None] * d[1]
+            fwd = torch.exp(-((dx - cx) ** 2 + (dy - cy) ** 2) / (2 * sigma**2)).mean(0)
+            iso = torch.exp(-(dx**2 + dy**2) / (2 * max(step / 2, sigma) ** 2))
+            k = 0.8 * fwd / fwd.sum() + 0.2 * iso / iso.sum()
+            ks.append(k)
+        kern = torch.stack(ks)[:, None]  # K(d) indexed [dy, dx]
+        # conv2d is a cross-correlation; flipping makes it push mass from p to p + d.
+        return torch.flip(kern, dims=(-2, -1)).contiguous()
+
+    def _heading_kernel(self) -> list[tuple[int, float]]:
+        h = self.p.n_heading
+        bin_deg = 360.0 / h
+        sigma_bins = max(0.5, self.p.max_turn_dps * self.dt / bin_deg / 2)
+        r = math.ceil(2.5 * sigma_bins)
+        w = [math.exp(-(j**2) / (2 * sigma_bins**2)) for j in range(-r, r + 1)]
+        s = sum(w)
+        return [(j, wj / s) for j, wj in zip(range(-r, r + 1), w, strict=True)]
+
+    def _turn(self, a: torch.Tensor) -> torch.Tensor:
+        out = torch.zeros_like(a)
+        for j, w in self.head_kernel:
+            out += w * torch.roll(a, shifts=j, dims=0)
+        return out
+
+    def _move(self, a: torch.Tensor) -> torch.Tensor:
+        out = F.conv2d(a[None], self.kernel, padding=self.pad, groups=a.shape[0])[0]
+        return out * self.free
+
+    def _move_adjoint(self, b: torch.Tensor) -> torch.Tensor:
+        k = torch.flip(self.kernel, dims=(-2, -1))
+        return F.conv2d((b * self.free)[None], k, padding=self.pad, groups=b.shape[0])[0]
+
+    def _emission(self, obs: Observations, t: int) -> torch.Tensor:
+        p = self.p
+        xy = np.concatenate([obs.reg_xy[t][None], obs.cand_xy[t]], 0)
+        uv = np.concatenate([obs.reg_uv[t][None], obs.cand_uv[t]], 0)
+        sim = obs.cand_sim[t].astype(np.float64)
+        cw = np.exp((sim - sim.max()) / p.retrieval_temperature)
+        cw = cw / cw.sum() * p.w_ret
+        w = torch.from_numpy(np.concatenate([[p.w_reg], cw]).astype(np.float32))
+        sig = torch.tensor([p.sigma_reg_m] + [p.sigma_ret_m] * len(cw))
+        kap = torch.tensor([p.kappa_reg] + [p.kappa_ret] * len(cw))
+        xy_t = torch.from_numpy(xy.astype(np.float32))
+        uv_t = torch.from_numpy(uv.astype(np.float32))
+        d2 = (self.gx[None] - xy_t[:, 0, None, None]) ** 2 + (
+            self.gy[None] - xy_t[:, 1, None, None]
+        ) ** 2
+        g = torch.exp(-d2 / (2 * sig[:, None, None] ** 2))  # [M, ny, nx]
+        cos = uv_t @ self.dirs.T / torch.clamp(uv_t.norm(dim=1, keepdim=True), min=1e-6)
+        vm = torch.exp(kap[:, None] * (cos - 1))  # [M, H]
+        e = torch.einsum("m,mh,myx->hyx", w, vm, g) + p.floor
+        zp = torch.from_numpy(obs.zone_prob[t].astype(np.float32))
+        zcell = (zp[self.zone_flat].reshape(self.free.shape) + p.zone_floor) ** p.zone_power
+        return e * (zcell * self.free)[None]
+
+    def run(self, obs: Observations) -> SmoothedTrack:
+        """Smoothed pose, zone, zone confidence and position sigma for every frame."""
+        n = len(obs.reg_xy)
+        out = SmoothedTrack(
+            xy=np.zeros((n, 2)),
+            uv=np.zeros((n, 2)),
+            zone_id=np.zeros(n, np.int64),
+            zone_confidence=np.zeros(n),
+            position_sigma_m=np.zeros(n),
+        )
+        if n == 0:
+            return out
+        with torch.inference_mode():
+            h = self.p.n_heading
+            prior = self.free[None].expand(h, -1, -1).clone()
+            prior /= prior.sum()
+            # Blocks bound memory: each keeps its filtered state; the backward pass stays inside it.
+            for s in range(0, n, self.p.block_frames):
+                e_idx = min(n, s + self.p.block_frames)
+                prior = self._block(obs, s, e_idx, prior, out)
+        return out
+
+    def _block(
+        self, obs: Observations, s: int, e: int, prior: torch.Tensor, out: SmoothedTrack
+    ) -> torch.Tensor:
+        alphas = []
+        a = prior
+        for t in range(s, e):
+            if t > s or s > 0:
+                a = self._move(self._turn(a))
+            a = a * self._emission(obs, t)
+            tot = a.sum()
+            a = a / tot if tot > 0 else prior.clone()
+            alphas.append(a)
+        b = torch.ones_like(a)
+        for t in range(e - 1, s - 1, -1):
+            g = alphas[t - s] * b
+            tot = g.sum()
+            g = g / tot if tot > 0 else alphas[t - s]
+            self._summarize(g, obs, t, out)
+            if t > s:
+                b = self._turn(self._move_adjoint(self._emission(obs, t) * b))
+                b = b / torch.clamp(b.max(), min=1e-30)
+        return alphas[-1]
+
+    def _summarize(self, g: torch.Tensor, obs: Observations, t: int, out: SmoothedTrack) -> None:
+        p, res = self.p, self.grid.res
+        pos = g.sum(0)
+        flat = int(torch.argmax(pos))
+        iy, ix = divmod(flat, pos.shape[1])
+        mx, my = float(self.gx[iy, ix]), float(self.gy[iy, ix])
+        near = ((self.gx - mx) ** 2 + (self.gy - my) ** 2) <= p.refine_radius_m**2
+        wloc = pos * near
+        sw = float(wloc.sum())
+        ex = float((wloc * self.gx).sum()) / sw
+        ey = float((wloc * self.gy).sum()) / sw
+        var = float((pos * ((self.gx - ex) ** 2 + (self.gy - ey) ** 2)).sum())
+        hd = (g * near[None]).sum((1, 2))
+        hv = (hd[:, None] * self.dirs).sum(0)
+        huv = (hv / torch.clamp(hv.norm(), min=1e-9)).numpy().astype(np.float64)
+        # Refine the grid estimate with the observations that agree with it (sub-cell accuracy).
+        var_grid = float((wloc * ((self.gx - ex) ** 2 + (self.gy - ey) ** 2)).sum()) / sw
+        var_grid += res**2 / 12
+        est = np.array([ex, ey])
+        num, den = est / var_grid, 1.0 / var_grid
+        cands = [(obs.reg_xy[t], obs.reg_uv[t], p.sigma_reg_m, 1.0)]
+        sim = obs.cand_sim[t]
+        cw = np.exp((sim - sim.max()) / p.retrieval_temperature)
+        cw = cw / cw.sum()
+        cands += [
+            (obs.cand_xy[t, k], obs.cand_uv[t, k], p.sigma_ret_m, float(cw[k]))
+            for k in range(len(cw))
+        ]
+        hnum = huv * 2.0
+        for cxy, cuv, sig, w in cands:
+            if np.linalg.norm(cxy - est) <= p.refine_radius_m:
+                num = num + w * cxy / sig**2
+                den = den + w / sig**2
+            if float(np.dot(cuv, huv)) > math.cos(math.radians(30)):
+                hnum = hnum + w * cuv
+        xy = self.grid.snap_to_free((num / den)[None])[0]
+        out.xy[t] = xy
+        out.uv[t] = hnum / max(float(np.linalg.norm(hnum)), 1e-9)
+        zpost = torch.bincount(
+            self.zone_flat, weights=pos.reshape(-1).double(), minlength=self.grid.n_zones
+        )
+        out.zone_id[t] = int(torch.argmax(zpost))
+        out.zone_confidence[t] = float(zpost.max() / torch.clamp(zpost.sum(), min=1e-30))
+        out.position_sigma_m[t] = math.sqrt(var + res**2 / 12)
