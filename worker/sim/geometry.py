@@ -1,0 +1,147 @@
+"""Pure-numpy geometry over a StoreSpec: point-in-polygon, free space, zone lookup, rasters.
+
+Anyone may import this (localization smoother, analytics, tests): it needs only numpy
+and the StoreSpec contract. Grids are indexed ``[iy, ix]`` with ``iy = floor(y / cell)``
+and ``ix = floor(x / cell)``, i.e. row 0 is the bottom of the store (y = 0), unlike images.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from backend.stores.spec import StoreSpec
+
+Poly = Sequence[tuple[float, float]]
+
+
+def points_in_polygon(xs: np.ndarray, ys: np.ndarray, polygon: Poly) -> np.ndarray:
+    """Even-odd rule for many points against one polygon (bounding-box prefiltered)."""
+    xs = np.asarray(xs, dtype=np.float64)
+    ys = np.asarray(ys, dtype=np.float64)
+    pts = np.asarray(polygon, dtype=np.float64)
+    out = np.zeros(xs.shape, dtype=bool)
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    sel = (xs >= lo[0]) & (xs <= hi[0]) & (ys >= lo[1]) & (ys <= hi[1])
+    if not sel.any():
+        return out
+    px, py = xs[sel], ys[sel]
+    inside = np.zeros(px.shape, dtype=bool)
+    n = len(pts)
+    for i in range(n):
+        x0, y0 = pts[i]
+        x1, y1 = pts[(i + 1) % n]
+        if y0 == y1:
+            continue
+        crosses = (y0 > py) != (y1 > py)
+        xint = x0 + (py - y0) * (x1 - x0) / (y1 - y0)
+        inside ^= crosses & (px < xint)
+    out[sel] = inside
+    return out
+
+
+def distance_to_polygon_edges(xs: np.ndarray, ys: np.ndarray, polygon: Poly) -> np.ndarray:
+    """Euclidean distance from each point to the polygon's boundary."""
+    xs = np.asarray(xs, dtype=np.float64)
+    ys = np.asarray(ys, dtype=np.float64)
+    pts = np.asarray(polygon, dtype=np.float64)
+    best = np.full(xs.shape, np.inf)
+    n = len(pts)
+    for i in range(n):
+        a, b = pts[i], pts[(i + 1) % n]
+        e = b - a
+        ee = float(e @ e) or 1e-12
+        s = np.clip(((xs - a[0]) * e[0] + (ys - a[1]) * e[1]) / ee, 0.0, 1.0)
+        d = np.hypot(xs - (a[0] + s * e[0]), ys - (a[1] + s * e[1]))
+        np.minimum(best, d, out=best)
+    return best
+
+
+def blocked(spec: StoreSpec, xs: np.ndarray, ys: np.ndarray, margin_m: float = 0.0) -> np.ndarray:
+    """True where a point is inside an obstacle, within ``margin_m`` of one, or off the plan."""
+    xs = np.asarray(xs, dtype=np.float64)
+    ys = np.asarray(ys, dtype=np.float64)
+    out = (xs < margin_m) | (ys < margin_m) | (xs > spec.width_m - margin_m)
+    out |= ys > spec.height_m - margin_m
+    for ob in spec.obstacles:
+        out |= points_in_polygon(xs, ys, ob.polygon)
+        if margin_m > 0:
+            pts = np.asarray(ob.polygon)
+            lo, hi = pts.min(axis=0) - margin_m, pts.max(axis=0) + margin_m
+            near = (xs >= lo[0]) & (xs <= hi[0]) & (ys >= lo[1]) & (ys <= hi[1]) & ~out
+            if near.any():
+                d = distance_to_polygon_edges(xs[near], ys[near], ob.polygon)
+                idx = np.flatnonzero(near)
+                out[idx[d < margin_m]] = True
+    return out
+
+
+def is_free(spec: StoreSpec, x: float, y: float, margin_m: float = 0.0) -> bool:
+    """Whether one point is on the floor and not inside (or within margin of) an obstacle."""
+    return not bool(blocked(spec, np.array([x]), np.array([y]), margin_m)[0])
+
+
+def zone_of(spec: StoreSpec, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
+    """Zone id of each point (first zone in id order that contains it), -1 outside all zones."""
+    xs = np.asarray(xs, dtype=np.float64)
+    ys = np.asarray(ys, dtype=np.float64)
+    out = np.full(xs.shape, -1, dtype=np.int16)
+    for z in sorted(spec.zones, key=lambda z: z.id):
+        hit = (out < 0) & points_in_polygon(xs, ys, z.polygon)
+        out[hit] = z.id
+    return out
+
+
+@dataclass(frozen=True)
+class Grid:
+    """A raster over the store floor: ``array[iy, ix]`` covers x in [ix*cell, (ix+1)*cell)."""
+
+    cell_m: float
+    nx: int
+    ny: int
+
+    @classmethod
+    def for_spec(cls, spec: StoreSpec, cell_m: float) -> Grid:
+        return cls(
+            cell_m, int(np.ceil(spec.width_m / cell_m)), int(np.ceil(spec.height_m / cell_m))
+        )
+
+    def centres(self) -> tuple[np.ndarray, np.ndarray]:
+        """Metre coordinates of every cell centre, each shaped (ny, nx)."""
+        xs = (np.arange(self.nx) + 0.5) * self.cell_m
+        ys = (np.arange(self.ny) + 0.5) * self.cell_m
+        gx, gy = np.meshgrid(xs, ys)
+        return gx, gy
+
+    def index(self, xs: np.ndarray, ys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(iy, ix) of points, clipped to the grid."""
+        ix = np.clip(np.floor(np.asarray(xs) / self.cell_m).astype(np.int64), 0, self.nx - 1)
+        iy = np.clip(np.floor(np.asarray(ys) / self.cell_m).astype(np.int64), 0, self.ny - 1)
+        return iy, ix
+
+
+def occupancy_grid(spec: StoreSpec, cell_m: float = 0.1, margin_m: float = 0.0) -> np.ndarray:
+    """Bool raster (True = blocked) sampled at cell centres; see the module doc for indexing."""
+    grid = Grid.for_spec(spec, cell_m)
+    gx, gy = grid.centres()
+    return blocked(spec, gx, gy, margin_m)
+
+
+def zone_grid(spec: StoreSpec, cell_m: float = 0.1) -> np.ndarray:
+    """int16 raster of zone ids (-1 outside every zone), sampled at cell centres."""
+    grid = Grid.for_spec(spec, cell_m)
+    gx, gy = grid.centres()
+    return zone_of(spec, gx, gy)
+
+
+def segment_is_free(
+    spec_grid: np.ndarray, grid: Grid, a: tuple[float, float], b: tuple[float, float]
+) -> bool:
+    """Whether the straight segment a-b crosses only free cells of a (precomputed) blocked grid."""
+    length = float(np.hypot(b[0] - a[0], b[1] - a[1]))
+    n = max(2, int(np.ceil(length / (grid.cell_m * 0.5))) + 1)
+    s = np.linspace(0.0, 1.0, n)
+    iy, ix = grid.index(a[0] + s * (b[0] - a[0]), a[1] + s * (b[1] - a[1]))
+    return not bool(spec_grid[iy, ix].any())
