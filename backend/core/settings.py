@@ -14,7 +14,9 @@ REPO_ROOT = Path(__file__).resolve().parents[2]
 class Settings(BaseSettings):
     """Runtime settings; every process (API, worker, CLI) reads the same ones."""
 
-    model_config = SettingsConfigDict(env_prefix="EGOCART_", env_file=".env", extra="ignore")
+    model_config = SettingsConfigDict(
+        env_prefix="EGOCART_", env_file=".env", extra="ignore", populate_by_name=True
+    )
 
     environment: str = Field("development", description="development | production | test")
     data_dir: Path = Field(REPO_ROOT / "data", description="Root of videos, models, trajectories")
