@@ -18,6 +18,8 @@ import torch.nn.functional as F
 
 from worker.localize.geometry import StoreGrid
 
+_TINY = 1e-25
+
 
 @dataclass
 class SmootherParams:
@@ -82,6 +84,12 @@ class SequenceSmoother:
         self.kernel = self._motion_kernel()  # [H, 1, k, k], as a true convolution (flipped)
         self.pad = self.kernel.shape[-1] // 2
         self.head_kernel = self._heading_kernel()
+        # Circulant heading-change matrix: out[i] = sum_j w_j in[i - j].
+        self.turn_matrix = torch.zeros(h, h)
+        for j, w in self.head_kernel:
+            for i in range(h):
+                self.turn_matrix[i, (i - j) % h] += w
+        self.kernel_adj = torch.flip(self.kernel, dims=(-2, -1)).contiguous()
 
     def _motion_kernel(self) -> torch.Tensor:
         p, res = self.p, self.grid.res
@@ -113,18 +121,17 @@ class SequenceSmoother:
         return [(j, wj / s) for j, wj in zip(range(-r, r + 1), w, strict=True)]
 
     def _turn(self, a: torch.Tensor) -> torch.Tensor:
-        out = torch.zeros_like(a)
-        for j, w in self.head_kernel:
-            out += w * torch.roll(a, shifts=j, dims=0)
-        return out
+        h = a.shape[0]
+        return (self.turn_matrix @ a.reshape(h, -1)).reshape(a.shape)
 
     def _move(self, a: torch.Tensor) -> torch.Tensor:
         out = F.conv2d(a[None], self.kernel, padding=self.pad, groups=a.shape[0])[0]
         return out * self.free
 
     def _move_adjoint(self, b: torch.Tensor) -> torch.Tensor:
-        k = torch.flip(self.kernel, dims=(-2, -1))
-        return F.conv2d((b * self.free)[None], k, padding=self.pad, groups=b.shape[0])[0]
+        return F.conv2d(
+            (b * self.free)[None], self.kernel_adj, padding=self.pad, groups=b.shape[0]
+        )[0]
 
     def _emission(self, obs: Observations, t: int) -> torch.Tensor:
         p = self.p
@@ -144,7 +151,7 @@ class SequenceSmoother:
         g = torch.exp(-d2 / (2 * sig[:, None, None] ** 2))  # [M, ny, nx]
         cos = uv_t @ self.dirs.T / torch.clamp(uv_t.norm(dim=1, keepdim=True), min=1e-6)
         vm = torch.exp(kap[:, None] * (cos - 1))  # [M, H]
-        e = torch.einsum("m,mh,myx->hyx", w, vm, g) + p.floor
+        e = ((w[:, None] * vm).T @ g.reshape(len(w), -1)).reshape(-1, *g.shape[1:]) + p.floor
         zp = torch.from_numpy(obs.zone_prob[t].astype(np.float32))
         zcell = (zp[self.zone_flat].reshape(self.free.shape) + p.zone_floor) ** p.zone_power
         return e * (zcell * self.free)[None]
@@ -182,6 +189,8 @@ class SequenceSmoother:
             a = a * self._emission(obs, t)
             tot = a.sum()
             a = a / tot if tot > 0 else prior.clone()
+            # Denormal floats make convolutions ~10x slower; such mass is meaningless anyway.
+            a = torch.where(a < _TINY, 0.0, a)
             alphas.append(a)
         b = torch.ones_like(a)
         for t in range(e - 1, s - 1, -1):
@@ -192,6 +201,7 @@ class SequenceSmoother:
             if t > s:
                 b = self._turn(self._move_adjoint(self._emission(obs, t) * b))
                 b = b / torch.clamp(b.max(), min=1e-30)
+                b = torch.where(b < _TINY, 0.0, b)
         return alphas[-1]
 
     def _summarize(self, g: torch.Tensor, obs: Observations, t: int, out: SmoothedTrack) -> None:

@@ -1,0 +1,356 @@
+"""`egocart bench localization`: the thesis' Table 6.2 per test condition, plus zones, dwell and speed."""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+from typing import Any
+
+import click
+import numpy as np
+
+CONDITIONS = ("nominal", "lighting", "occluders", "rearranged")
+ORACLE_ALPHA = 0.5
+TEMPORAL_RADIUS_M = 4.0
+
+
+def _split_for(data: Path, condition: str) -> Path | None:
+    from worker.localize.dataset import find_split
+
+    if condition == "nominal":
+        return find_split(data, "test_set")
+    p = data / "test_conditions" / condition / "test_set.txt"
+    return p if p.exists() else None
+
+
+def evaluate_condition(loc: Any, frames: Any, dt: float) -> tuple[list[dict[str, Any]], int]:
+    """Every method on every run of a split; one row dict per method."""
+    from worker.localize.backbone import retrieval_embedding
+    from worker.localize.metrics import oracle_nearest, summarize
+    from worker.localize.retrieval import nn_temporal, resolve_temporal
+
+    idx = loc.art.index
+    n = len(frames)
+    imgs = [frames.image(i) for i in range(n)]
+    loc.features(imgs[: min(n, 8)])  # warm-up: first calls build oneDNN kernels
+    t0 = time.perf_counter()
+    feats = loc.features(imgs)
+    t_backbone = time.perf_counter() - t0
+
+    est: dict[str, dict[str, np.ndarray]] = {
+        m: {} for m in ("knn", "temporal", "posenet", "zone", "smoother")
+    }
+    secs = dict.fromkeys(est, 0.0)
+    parts: dict[str, list[np.ndarray]] = {}
+
+    def add(key: str, arr: np.ndarray) -> None:
+        parts.setdefault(key, []).append(arr)
+
+    for r in np.unique(frames.run):
+        sel = np.nonzero(frames.run == r)[0]
+        f = feats[sel]
+        q = retrieval_embedding(f)
+        t = time.perf_counter()
+        top1 = idx.knn(q, 1)[0][:, 0]
+        secs["knn"] += time.perf_counter() - t
+        add("knn_xy", idx.xy[top1])
+        add("knn_uv", idx.uv[top1])
+        add("knn_z", idx.zone[top1])
+        t = time.perf_counter()
+        txy, tuv = resolve_temporal(idx, nn_temporal(idx, q, TEMPORAL_RADIUS_M))
+        secs["temporal"] += time.perf_counter() - t
+        add("tmp_xy", txy)
+        add("tmp_uv", tuv)
+        add("tmp_z", loc.grid.zone_at(txy))
+        t = time.perf_counter()
+        pose = loc.art.pose.predict(f)
+        dt_head = time.perf_counter() - t
+        secs["posenet"] += dt_head
+        secs["zone"] += dt_head
+        add("reg_xy", pose.xy)
+        add("reg_uv", pose.uv)
+        add("reg_z", loc.grid.zone_at(pose.xy))
+        add("cls_z", pose.zone_prob.argmax(1))
+        t = time.perf_counter()
+        _, obs, _ = loc.observations(f)
+        track = loc.smooth(obs, dt)
+        secs["smoother"] += time.perf_counter() - t
+        add("sm_xy", track.xy)
+        add("sm_uv", track.uv)
+        add("sm_z", track.zone_id)
+        add("sel", sel)
+    cat = {k: np.concatenate(v) for k, v in parts.items()}
+    order = cat["sel"]
+    gxy, guv, gz = frames.xy[order], frames.uv[order], frames.zone[order]
+    orc = oracle_nearest(idx.xy, idx.uv, gxy, guv, ORACLE_ALPHA)
+
+    def fps(method: str) -> float:
+        return n / (t_backbone + secs[method])
+
+    rows = [
+        {
+            "method": f"oracle nearest neighbour (α={ORACLE_ALPHA})",
+            **summarize(idx.xy[orc], idx.uv[orc], gxy, guv, idx.zone[orc], gz),
+            "fps": None,
+        },
+        {
+            "method": "1-NN retrieval (cosine)",
+            **summarize(cat["knn_xy"], cat["knn_uv"], gxy, guv, cat["knn_z"], gz),
+            "fps": fps("knn"),
+        },
+        {
+            "method": f"1-NN + temporal constraint ({TEMPORAL_RADIUS_M:g} m)",
+            **summarize(cat["tmp_xy"], cat["tmp_uv"], gxy, guv, cat["tmp_z"], gz),
+            "fps": fps("temporal"),
+        },
+        {
+            "method": "PoseNet single frame",
+            **summarize(cat["reg_xy"], cat["reg_uv"], gxy, guv, cat["reg_z"], gz),
+            "fps": fps("posenet"),
+        },
+        {
+            "method": "zone classifier alone",
+            **summarize(None, None, gxy, guv, cat["cls_z"], gz),
+            "fps": fps("zone"),
+        },
+        {
+            "method": "sequence smoother (HMM)",
+            **summarize(cat["sm_xy"], cat["sm_uv"], gxy, guv, cat["sm_z"], gz),
+            "fps": fps("smoother"),
+        },
+    ]
+    return rows, n
+
+
+def dwell_by_zone(t: np.ndarray, zone: np.ndarray, n_zones: int, end: float) -> np.ndarray:
+    """Seconds per zone: each sample holds until the next one (the last until `end`)."""
+    t = np.asarray(t, np.float64)
+    hold = np.diff(np.concatenate([t, [max(end, t[-1])]]))
+    return np.bincount(np.asarray(zone, np.int64), weights=hold, minlength=n_zones)[:n_zones]
+
+
+def evaluate_sessions(data: Path, model_dir: Path, sample_fps: float, limit: int) -> dict[str, Any]:
+    """Localize demo session videos end to end; dwell error and speed per stage."""
+    import pyarrow.parquet as pq
+
+    from backend.stores.spec import StoreSpec
+    from worker.localize.artifact import STORE
+    from worker.localize.pipeline import get_localizer, localize_video_timed
+    from worker.localize.video import decode_sampled
+
+    sdir = data / "sessions"
+    if not sdir.is_dir():
+        return {}
+    store = StoreSpec.load(model_dir / STORE)
+    loc = get_localizer(model_dir)
+    out: list[dict[str, Any]] = []
+    stage_tot: dict[str, float] = {}
+    frames_tot = 0
+    backbone_s = 0.0
+    for sess in sorted(p for p in sdir.iterdir() if p.is_dir())[:limit]:
+        video = next((sess / n for n in ("video.mp4", "video.webm") if (sess / n).exists()), None)
+        gt_path = sess / "trajectory.parquet"
+        if video is None or not gt_path.exists():
+            continue
+        table, times = localize_video_timed(
+            video, store=store, model_dir=model_dir, sample_fps=sample_fps
+        )
+        gt = pq.read_table(gt_path).to_pandas()
+        end = float(gt["t"].max())
+        nz = len(store.zones)
+        pred_d = dwell_by_zone(
+            table.column("t").to_numpy(), table.column("zone_id").to_numpy(), nz, end
+        )
+        gt_d = dwell_by_zone(gt["t"].to_numpy(), gt["zone_id"].to_numpy(), nz, end)
+        pt = table.column("t").to_numpy()
+        gi = np.clip(np.searchsorted(gt["t"].to_numpy(), pt), 0, len(gt) - 1)
+        gxy = gt[["x", "y"]].to_numpy()[gi]
+        pxy = np.stack([table.column("x").to_numpy(), table.column("y").to_numpy()], 1)
+        err = np.linalg.norm(pxy - gxy, axis=1)
+        zacc = float(
+            100 * np.mean(table.column("zone_id").to_numpy() == gt["zone_id"].to_numpy()[gi])
+        )
+        out.append(
+            {
+                "session": sess.name,
+                "seconds": end,
+                "frames": table.num_rows,
+                "dwell_error_pct": float(100 * np.abs(pred_d - gt_d).sum() / max(end, 1e-9)),
+                "pos_mean_m": float(err.mean()),
+                "zone_acc_pct": zacc,
+            }
+        )
+        for k, v in times.items():
+            stage_tot[k] = stage_tot.get(k, 0.0) + v
+        frames_tot += table.num_rows
+        # Backbone alone on the same frames, the baseline for the end-to-end rate.
+        dec = decode_sampled(video, sample_fps, loc.art.input_hw)
+        t0 = time.perf_counter()
+        loc.features(dec.frames)
+        backbone_s += time.perf_counter() - t0
+    if not out:
+        return {}
+    total = sum(stage_tot.values())
+    return {
+        "sessions": out,
+        "dwell_error_pct_mean": float(np.mean([s["dwell_error_pct"] for s in out])),
+        "frames": frames_tot,
+        "stage_seconds": stage_tot,
+        "end_to_end_fps": frames_tot / total,
+        "backbone_fps": frames_tot / backbone_s,
+    }
+
+
+def _fmt(v: Any, nd: int = 2) -> str:
+    return "—" if v is None else f"{v:.{nd}f}"
+
+
+@click.command("localization")
+@click.option(
+    "--data",
+    type=click.Path(path_type=Path, file_okay=False, exists=True),
+    required=True,
+    help="Demo-store / EgoCart folder.",
+)
+@click.option(
+    "--model",
+    "model_dir",
+    type=click.Path(path_type=Path, file_okay=False),
+    help="Model directory (default: DIR/model).",
+)
+@click.option(
+    "--json",
+    "json_out",
+    type=click.Path(path_type=Path, dir_okay=False),
+    help="Write the table as JSON.",
+)
+@click.option("--conditions", default=",".join(CONDITIONS), show_default=True)
+@click.option(
+    "--max-frames",
+    default=0,
+    type=int,
+    help="Evaluate at most this many frames per condition (whole runs).",
+)
+@click.option(
+    "--sessions",
+    "n_sessions",
+    default=5,
+    show_default=True,
+    type=int,
+    help="Demo sessions to localize end to end.",
+)
+@click.option("--sample-fps", default=3.0, show_default=True, type=float)
+def bench_localization(
+    data: Path,
+    model_dir: Path | None,
+    json_out: Path | None,
+    conditions: str,
+    max_frames: int,
+    n_sessions: int,
+    sample_fps: float,
+) -> None:
+    """Thesis-style localization table (Table 6.2) per condition."""
+    from rich.console import Console
+    from rich.table import Table
+
+    from worker.localize.dataset import load_egocart_split
+    from worker.localize.errors import LocalizationError
+    from worker.localize.pipeline import get_localizer
+
+    console = Console(width=max(Console().width, 120))
+    model_dir = model_dir or data / "model"
+    try:
+        loc = get_localizer(model_dir)
+    except LocalizationError as exc:
+        raise click.ClickException(str(exc)) from exc
+    result: dict[str, Any] = {
+        "model": str(model_dir),
+        "data": str(data),
+        "oracle_alpha": ORACLE_ALPHA,
+        "conditions": {},
+    }
+    dt = 1.0 / sample_fps
+    for cond in [c.strip() for c in conditions.split(",") if c.strip()]:
+        split = _split_for(data, cond)
+        if split is None:
+            console.print(f"[yellow]{cond}: no test_conditions/{cond}/test_set.txt, skipped")
+            continue
+        frames = load_egocart_split(split, len(loc.art.store.zones))
+        if max_frames and len(frames) > max_frames:
+            runs, counts = np.unique(frames.run, return_counts=True)
+            take = runs[: max(1, int(np.searchsorted(np.cumsum(counts), max_frames, side="right")))]
+            frames = frames.subset(np.nonzero(np.isin(frames.run, take))[0])
+        rows, n = evaluate_condition(loc, frames, dt)
+        tab = Table(
+            title=f"{cond}: {n} frames, {len(np.unique(frames.run))} runs (Table 6.2 style)"
+        )
+        for col in (
+            "method",
+            "pos mean (m)",
+            "pos median (m)",
+            "ori mean (°)",
+            "ori median (°)",
+            "zone acc (%)",
+            "frames/s",
+        ):
+            tab.add_column(col, justify="left" if col == "method" else "right")
+        for r in rows:
+            tab.add_row(
+                r["method"],
+                _fmt(r["pos_mean_m"]),
+                _fmt(r["pos_median_m"]),
+                _fmt(r["ori_mean_deg"]),
+                _fmt(r["ori_median_deg"]),
+                _fmt(r["zone_acc_pct"], 1),
+                _fmt(r["fps"], 0),
+            )
+        console.print(tab)
+        single = [r["pos_mean_m"] for r in rows[1:4]]
+        best = min(single)
+        sm = rows[-1]
+        console.print(
+            f"smoother / best single-frame mean position error = {sm['pos_mean_m'] / best:.2f} "
+            f"(target ≤ 0.50); smoother zone accuracy {sm['zone_acc_pct']:.1f}% (target ≥ 98%)"
+        )
+        result["conditions"][cond] = {
+            "frames": n,
+            "rows": rows,
+            "smoother_over_best_single": sm["pos_mean_m"] / best,
+        }
+    sess = evaluate_sessions(data, model_dir, sample_fps, n_sessions)
+    if sess:
+        st = Table(title="demo sessions, end to end (decode + infer + smooth + write)")
+        for col in (
+            "session",
+            "seconds",
+            "frames",
+            "pos mean (m)",
+            "zone acc (%)",
+            "dwell error (%)",
+        ):
+            st.add_column(col, justify="right")
+        for s in sess["sessions"]:
+            st.add_row(
+                s["session"],
+                f"{s['seconds']:.0f}",
+                str(s["frames"]),
+                _fmt(s["pos_mean_m"]),
+                _fmt(s["zone_acc_pct"], 1),
+                _fmt(s["dwell_error_pct"], 1),
+            )
+        console.print(st)
+        stages = ", ".join(
+            f"{k} {v / sess['frames'] * 1000:.1f} ms" for k, v in sess["stage_seconds"].items()
+        )
+        console.print(
+            f"dwell error mean {sess['dwell_error_pct_mean']:.1f}% of session length (target ≤ 10%)\n"
+            f"end to end {sess['end_to_end_fps']:.0f} sampled frames/s (target ≥ 60) vs backbone alone "
+            f"{sess['backbone_fps']:.0f} frames/s (ratio {sess['end_to_end_fps'] / sess['backbone_fps']:.2f}); "
+            f"per frame: {stages}; thesis Inception-V3 PoseNet: 100 frames / 34 s = 2.9 frames/s on 6 cores"
+        )
+        result["sessions"] = sess
+    if json_out:
+        json_out.parent.mkdir(parents=True, exist_ok=True)
+        json_out.write_text(json.dumps(result, indent=2) + "\n")
+        console.print(f"table written to {json_out}")
