@@ -26,3 +26,49 @@ def record(ctx: JobContext) -> None:
             time.sleep(sleep / steps)
         ctx.progress(100.0 * (i + 1) / steps, "working")
     _append(log, f"done {ctx.job.id} {os.getpid()}\n")
+
+
+def write_trajectory(ctx: JobContext) -> None:
+    """Finish a session like the localize job does: Parquet hand-off, then mark it written."""
+    from datetime import UTC, datetime
+
+    import numpy as np
+    import pyarrow as pa
+
+    from backend.db.session import session_scope
+    from backend.sessions.models import CartSession
+    from backend.trajectories.schema import POINT_SCHEMA, write_parquet_atomic
+
+    p = ctx.job.payload
+    n, sid, offset = int(p["n"]), str(p["session_id"]), float(p.get("offset", 0.0))
+    t = np.arange(n) / 3.0
+    start = datetime(2026, 12, 1, 9, tzinfo=UTC)
+    table = pa.table(
+        {
+            "session_id": [sid] * n,
+            "store_id": [p["store_id"]] * n,
+            "frame_index": np.arange(n, dtype=np.int32),
+            "t": t,
+            "ts": pa.array([start.timestamp() * 1e6 + x * 1e6 for x in t], pa.int64()).cast(
+                pa.timestamp("us", tz="UTC")
+            ),
+            "x": (1 + offset + t % 5).astype(np.float32),
+            "y": np.full(n, 2.0, np.float32),
+            "u": np.ones(n, np.float32),
+            "v": np.zeros(n, np.float32),
+            "heading_deg": np.zeros(n, np.float32),
+            "zone_id": np.zeros(n, np.int16),
+            "zone_confidence": np.ones(n, np.float32),
+            "position_sigma_m": np.full(n, 0.3, np.float32),
+            "source": ["localized"] * n,
+        },
+        schema=POINT_SCHEMA,
+    )
+    path = ctx.settings.trajectories_dir / f"{sid}.parquet"
+    write_parquet_atomic(table, path)
+    with session_scope(ctx.settings.sqlalchemy_url) as db:
+        s = db.get(CartSession, sid)
+        assert s is not None
+        s.status = "written"
+        s.trajectory_path = str(path.relative_to(ctx.settings.data_dir))
+        s.frames = n

@@ -1,0 +1,133 @@
+"""Workers hand trajectories to the API through Parquet; readers never see a partial session."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import threading
+import time
+from datetime import UTC, datetime
+from pathlib import Path
+
+from fastapi.testclient import TestClient
+
+from backend.api.main import create_app
+from backend.db.migrate import upgrade
+from backend.db.session import session_scope
+from backend.jobs import queue as q
+from backend.sessions.models import CartSession
+from backend.stores.service import upsert_store
+from backend.stores.spec import StoreSpec
+from tests.api.test_upload_flow import STORE
+from tests.conftest import make_settings, settings_env
+
+POINTS = 4000
+
+
+def _setup(tmp_path: Path, n_sessions: int):  # type: ignore[no-untyped-def]
+    s = make_settings(
+        tmp_path / "data", job_handlers="trajectory=tests.support.jobs:write_trajectory"
+    )
+    upgrade(s.sqlalchemy_url)
+    with session_scope(s.sqlalchemy_url) as db:
+        upsert_store(
+            db, spec=StoreSpec.model_validate(STORE), stores_root=s.stores_dir, source_dir=None
+        )
+        for i in range(n_sessions):
+            sid = f"s{i:03d}"
+            db.add(
+                CartSession(
+                    id=sid, store_id="corner", start_ts=datetime(2026, 12, 1, 9, tzinfo=UTC)
+                )
+            )
+            q.enqueue(
+                db,
+                kind="trajectory",
+                session_id=sid,
+                payload={"n": POINTS, "session_id": sid, "store_id": "corner"},
+            )
+    return s
+
+
+def test_reads_during_ingest_never_see_partial_sessions(tmp_path: Path) -> None:
+    s = _setup(tmp_path, 16)
+    errors: list[str] = []
+    seen_ready: set[str] = set()
+    stop = threading.Event()
+    with TestClient(create_app(s)) as client:
+
+        def reader() -> None:
+            while not stop.is_set():
+                for sess in client.get("/api/sessions?limit=100").json():
+                    if sess["status"] != "ready":
+                        continue
+                    r = client.get(f"/api/sessions/{sess['id']}/trajectory")
+                    if r.status_code != 200:
+                        errors.append(f"{sess['id']}: {r.status_code} {r.text[:200]}")
+                    elif r.json()["n"] != POINTS:
+                        errors.append(f"{sess['id']}: partial, {r.json()['n']} points")
+                    else:
+                        seen_ready.add(sess["id"])
+                h = client.get("/api/health")
+                if h.status_code != 200:
+                    errors.append(f"health {h.status_code}")
+
+        readers = [threading.Thread(target=reader) for _ in range(3)]
+        for t in readers:
+            t.start()
+        workers = [
+            subprocess.Popen(
+                [sys.executable, "-m", "backend.cli", "worker", "--exit-when-idle"],
+                env=settings_env(s),
+                stdout=subprocess.DEVNULL,
+                stderr=subprocess.DEVNULL,
+            )
+            for _ in range(2)
+        ]
+        for w in workers:
+            assert w.wait(timeout=300) == 0
+        deadline = time.monotonic() + 60
+        while time.monotonic() < deadline:
+            statuses = {x["status"] for x in client.get("/api/sessions?limit=100").json()}
+            if statuses == {"ready"}:
+                break
+            time.sleep(0.2)
+        time.sleep(0.5)
+        stop.set()
+        for t in readers:
+            t.join()
+        assert errors == []
+        assert statuses == {"ready"}
+        assert client.get("/api/health").json()["analytics_points"] == 16 * POINTS
+        assert seen_ready, "readers should have read sessions while others were still ingesting"
+
+
+def test_reingesting_a_session_replaces_it(tmp_path: Path) -> None:
+    s = _setup(tmp_path, 1)
+    env = settings_env(s)
+    with TestClient(create_app(s)) as client:
+        subprocess.run(
+            [sys.executable, "-m", "backend.cli", "worker", "--exit-when-idle"], env=env, check=True
+        )
+        client.app.state.ingest.run_once()  # type: ignore[attr-defined]
+        first = client.get("/api/sessions/s000/trajectory").json()
+        assert first["n"] == POINTS and first["x"][0] == 1.0
+        with session_scope(s.sqlalchemy_url) as db:
+            q.enqueue(
+                db,
+                kind="trajectory",
+                session_id="s000",
+                payload={"n": 900, "session_id": "s000", "store_id": "corner", "offset": 10.0},
+            )
+        subprocess.run(
+            [sys.executable, "-m", "backend.cli", "worker", "--exit-when-idle"], env=env, check=True
+        )
+        client.app.state.ingest.run_once()  # type: ignore[attr-defined]
+        second = client.get("/api/sessions/s000/trajectory").json()
+        assert second["n"] == 900 and second["x"][0] == 11.0
+        assert client.get("/api/health").json()["analytics_points"] == 900
+        csv_text = client.get("/api/sessions/s000/trajectory.csv").text
+        lines = csv_text.strip().splitlines()
+        assert lines[0].startswith("session_id,store_id,frame_index,t,ts,x,y")
+        assert len(lines) == 901
+        assert "2026-12-01T09:00:00+00:00" in lines[1]
