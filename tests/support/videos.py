@@ -13,7 +13,7 @@ def write_video(
 ) -> Path:  # type: ignore[no-untyped-def]
     """A moving-gradient clip; mp4v in .mp4 by default."""
     w, h = size
-    out = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fourcc), fps, (w, h))
+    out = cv2.VideoWriter(str(path), cv2.VideoWriter.fourcc(*fourcc), fps, (w, h))
     assert out.isOpened(), f"cannot write {path}"
     xx, yy = np.meshgrid(np.arange(w), np.arange(h))
     for i in range(frames):
