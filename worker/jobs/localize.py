@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import math
-from datetime import timedelta
 from pathlib import Path
 
 import numpy as np
@@ -20,6 +19,7 @@ from worker.jobs.context import JobContext
 from worker.jobs.errors import JobFailed
 from worker.video.decode import iter_sampled_frames
 from worker.video.probe import VideoRejected, probe
+from worker.video.thumbnails import write_session_frames
 
 
 def run(ctx: JobContext) -> None:
@@ -83,15 +83,23 @@ def run(ctx: JobContext) -> None:
             store=spec,
             model_dir=model_dir,
             sample_fps=settings.sample_fps,
-            progress=lambda p, stage: ctx.progress(2 + 0.95 * p, stage),
+            progress=lambda p, stage: ctx.progress(2 + 0.83 * p, stage),
         )
     except LocalizationError as exc:
         _fail_session(url, sid, str(exc))
         raise JobFailed(str(exc)) from exc
+    ctx.progress(85, "frames", force=True)
+    frames = write_session_frames(
+        path,
+        settings.frames_dir / sid,
+        sample_fps=settings.sample_fps,
+        total=table.num_rows,
+        progress=lambda f: ctx.progress(85 + 11 * f, "frames"),
+    )
     ctx.progress(97, "write", force=True)
     table = _complete(table, session_id=sid, store_id=store_id, start_ts=start_ts)
     out = write_parquet_atomic(table, settings.trajectories_dir / f"{sid}.parquet")
-    summary = _summary(table)
+    summary = {**_summary(table), **frames}
     with session_scope(url) as db:
         session = db.get(CartSession, sid)
         assert session is not None
@@ -144,6 +152,7 @@ def _complete(table: pa.Table, *, session_id: str, store_id: str, start_ts) -> p
 
 
 def _summary(table: pa.Table) -> dict[str, float | int]:
+    """Frames, duration and distance travelled."""
     x = table.column("x").to_numpy(zero_copy_only=False).astype(np.float64)
     y = table.column("y").to_numpy(zero_copy_only=False).astype(np.float64)
     t = table.column("t").to_numpy(zero_copy_only=False)
@@ -156,4 +165,4 @@ def _summary(table: pa.Table) -> dict[str, float | int]:
     }
 
 
-__all__ = ["run", "timedelta"]
+__all__ = ["run"]

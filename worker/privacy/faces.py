@@ -1,0 +1,64 @@
+"""Blur shoppers' faces in every frame the product shows (Haar cascades shipped in cv2.data)."""
+
+from __future__ import annotations
+
+from functools import lru_cache
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+CASCADES = ("haarcascade_frontalface_default.xml", "haarcascade_profileface.xml")
+
+
+@lru_cache(maxsize=1)
+def _detectors() -> tuple[cv2.CascadeClassifier, ...]:
+    out = []
+    for name in CASCADES:
+        path = Path(cv2.data.haarcascades) / name  # type: ignore[attr-defined]
+        det = cv2.CascadeClassifier(str(path))
+        if det.empty():
+            raise RuntimeError(f"face detector {path} could not be loaded")
+        out.append(det)
+    return tuple(out)
+
+
+def detect_faces(bgr: np.ndarray) -> list[tuple[int, int, int, int]]:
+    """Face boxes (x, y, w, h), frontal and profile, both facing directions."""
+    gray = cv2.equalizeHist(cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY))
+    h, w = gray.shape
+    min_side = max(12, min(h, w) // 20)
+    boxes: list[tuple[int, int, int, int]] = []
+    for i, det in enumerate(_detectors()):
+        found = det.detectMultiScale(
+            gray, scaleFactor=1.1, minNeighbors=4, minSize=(min_side, min_side)
+        )
+        boxes += [tuple(map(int, b)) for b in found]  # type: ignore[misc]
+        if i == 1:  # profiles looking the other way
+            flipped = det.detectMultiScale(
+                cv2.flip(gray, 1), scaleFactor=1.1, minNeighbors=4, minSize=(min_side, min_side)
+            )
+            boxes += [(w - int(x) - int(bw), int(y), int(bw), int(bh)) for x, y, bw, bh in flipped]
+    return boxes
+
+
+def blur_faces(bgr: np.ndarray) -> tuple[np.ndarray, int]:
+    """A copy of the frame with every detected face strongly blurred, and how many were found."""
+    out = bgr.copy()
+    boxes = detect_faces(bgr)
+    h, w = out.shape[:2]
+    for x, y, bw, bh in boxes:
+        # Grow the box: detectors cut the face tight, hair and ears identify people too.
+        x0, y0 = max(0, x - bw // 4), max(0, y - bh // 4)
+        x1, y1 = min(w, x + bw + bw // 4), min(h, y + bh + bh // 4)
+        roi = out[y0:y1, x0:x1]
+        if roi.size == 0:
+            continue
+        k = max(15, (max(x1 - x0, y1 - y0) // 2) | 1)
+        small = cv2.resize(
+            roi, (max(1, (x1 - x0) // 8), max(1, (y1 - y0) // 8)), interpolation=cv2.INTER_AREA
+        )
+        out[y0:y1, x0:x1] = cv2.GaussianBlur(
+            cv2.resize(small, (x1 - x0, y1 - y0), interpolation=cv2.INTER_LINEAR), (k, k), 0
+        )
+    return out, len(boxes)
