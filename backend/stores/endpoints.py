@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, HTTPException
+from fastapi import APIRouter, File, Form, HTTPException, UploadFile
 from fastapi.responses import FileResponse
 
 from backend.api.deps import DbSession, SettingsDep
 from backend.modelversions.service import get_active_model_version
 from backend.stores import service
 from backend.stores.models import Store
-from backend.stores.schemas import StoreOut, ZoneOut
+from backend.stores.schemas import StoreCreate, StoreOut, ZoneIn, ZoneOut
 
 router = APIRouter(prefix="/api/stores", tags=["stores"])
 
@@ -65,3 +65,73 @@ def floorplan(store_id: str, db: DbSession, settings: SettingsDep) -> FileRespon
 def zones_image(store_id: str, db: DbSession, settings: SettingsDep) -> FileResponse:
     """The zone map image."""
     return _image(db, settings, store_id, "zones_image_file")
+
+
+MAX_FLOORPLAN_BYTES = 20 * 1024 * 1024
+
+
+@router.post("", response_model=StoreOut, status_code=201)
+def create_store(body: StoreCreate, db: DbSession, settings: SettingsDep) -> StoreOut:
+    """Create a store (size in metres, optional zones; one whole-store zone otherwise)."""
+    try:
+        store = service.create_store(
+            db,
+            stores_root=settings.stores_dir,
+            slug=body.slug,
+            name=body.name,
+            width_m=body.width_m,
+            height_m=body.height_m,
+            zones=[z.model_dump() for z in body.zones] if body.zones else None,
+        )
+    except ValueError as exc:
+        raise HTTPException(409 if "already exists" in str(exc) else 422, str(exc)) from exc
+    return to_out(db, store)
+
+
+@router.put("/{store_id}/zones", response_model=StoreOut)
+def put_zones(store_id: str, zones: list[ZoneIn], db: DbSession, settings: SettingsDep) -> StoreOut:
+    """Replace the store's zones (zone_index 0..n-1, polygons in metres)."""
+    _exists(db, store_id)
+    try:
+        store = service.set_zones(
+            db,
+            stores_root=settings.stores_dir,
+            store_id=store_id,
+            zones=[z.model_dump() for z in zones],
+        )
+    except ValueError as exc:
+        raise HTTPException(422, str(exc)) from exc
+    return to_out(db, store)
+
+
+@router.put("/{store_id}/floorplan", response_model=StoreOut)
+async def put_floorplan(
+    store_id: str,
+    db: DbSession,
+    settings: SettingsDep,
+    file: UploadFile = File(...),
+    width_m: float | None = Form(None, gt=0, le=1000),
+    height_m: float | None = Form(None, gt=0, le=1000),
+) -> StoreOut:
+    """Upload the floor plan image; it spans the store (width_m x height_m sets the scale)."""
+    _exists(db, store_id)
+    data = await file.read(MAX_FLOORPLAN_BYTES + 1)
+    if len(data) > MAX_FLOORPLAN_BYTES:
+        raise HTTPException(413, "the floor plan image is larger than 20 MB")
+    try:
+        store = service.set_floorplan(
+            db,
+            stores_root=settings.stores_dir,
+            store_id=store_id,
+            image=data,
+            width_m=width_m,
+            height_m=height_m,
+        )
+    except ValueError as exc:
+        raise HTTPException(422, str(exc)) from exc
+    return to_out(db, store)
+
+
+def _exists(db: DbSession, store_id: str) -> None:
+    if service.get_store(db, store_id) is None:
+        raise HTTPException(404, f"no store {store_id!r}")

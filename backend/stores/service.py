@@ -86,3 +86,107 @@ def register_store_dir(db: Session, *, source_dir: Path, stores_root: Path) -> S
     """Register a folder holding store.json (+ floorplan.png, zones.png)."""
     spec = StoreSpec.load(Path(source_dir) / "store.json")
     return upsert_store(db, spec=spec, stores_root=stores_root, source_dir=Path(source_dir))
+
+
+DEFAULT_ZONE_COLOR = "#4477aa"
+
+
+def create_store(
+    db: Session,
+    *,
+    stores_root: Path,
+    slug: str,
+    name: str,
+    width_m: float,
+    height_m: float,
+    zones: list[dict[str, object]] | None,
+) -> Store:
+    """A new store; without zones it gets one zone covering the whole floor."""
+    if db.get(Store, slug) is not None:
+        raise ValueError(f"a store with id {slug!r} already exists")
+    zone_list = zones or [
+        {
+            "zone_index": 0,
+            "name": "Whole store",
+            "department": "store",
+            "color": DEFAULT_ZONE_COLOR,
+            "polygon": [(0, 0), (width_m, 0), (width_m, height_m), (0, height_m)],
+        }
+    ]
+    spec = StoreSpec.model_validate(
+        {
+            "slug": slug,
+            "name": name,
+            "width_m": width_m,
+            "height_m": height_m,
+            "zones": [_zone_spec(z) for z in zone_list],
+        }
+    )
+    return upsert_store(db, spec=spec, stores_root=stores_root, source_dir=None)
+
+
+def _zone_spec(z: dict[str, object]) -> dict[str, object]:
+    return {
+        "id": z["zone_index"],
+        "name": z["name"],
+        "department": z["department"],
+        "color": z["color"],
+        "polygon": z["polygon"],
+    }
+
+
+def set_zones(
+    db: Session, *, stores_root: Path, store_id: str, zones: list[dict[str, object]]
+) -> Store:
+    """Replace a store's zones (ids must be 0..n-1); the zone map image no longer applies."""
+    spec = get_store_spec(db, store_id)
+    data = spec.model_dump(mode="json")
+    data["zones"] = [_zone_spec(z) for z in zones]
+    data["zones_image"] = None
+    return upsert_store(
+        db, spec=StoreSpec.model_validate(data), stores_root=stores_root, source_dir=None
+    )
+
+
+def set_floorplan(
+    db: Session,
+    *,
+    stores_root: Path,
+    store_id: str,
+    image: bytes,
+    width_m: float | None = None,
+    height_m: float | None = None,
+) -> Store:
+    """Store a floor plan image spanning the store's extent (optionally resizing the store)."""
+    import io
+
+    from PIL import Image, UnidentifiedImageError
+
+    spec = get_store_spec(db, store_id)
+    try:
+        with Image.open(io.BytesIO(image)) as im:
+            if im.width * im.height > 40_000_000:
+                raise ValueError("the floor plan image is too large (over 40 megapixels)")
+            im.load()
+            rgb = im.convert("RGB")
+    except (UnidentifiedImageError, OSError) as exc:
+        raise ValueError("the floor plan must be a PNG or JPEG image") from exc
+    data = spec.model_dump(mode="json")
+    w_m = width_m or spec.width_m
+    h_m = height_m or spec.height_m
+    data["width_m"], data["height_m"] = w_m, h_m
+    data["floorplan"] = {
+        "file": "floorplan.png",
+        "width_px": rgb.width,
+        "height_px": rgb.height,
+        # col -> x = col * w/W ; row -> y = h - row * h/H (y up, origin bottom-left)
+        "pixel_to_metre": [[w_m / rgb.width, 0.0, 0.0], [0.0, -h_m / rgb.height, h_m]],
+    }
+    dest = store_dir(stores_root, store_id)
+    dest.mkdir(parents=True, exist_ok=True)
+    tmp = dest / "floorplan.png.tmp"
+    rgb.save(tmp, format="PNG")
+    tmp.replace(dest / "floorplan.png")
+    return upsert_store(
+        db, spec=StoreSpec.model_validate(data), stores_root=stores_root, source_dir=None
+    )
