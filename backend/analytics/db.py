@@ -1,13 +1,35 @@
-"""The DuckDB owner: only the API process opens analytics.duckdb (ARCHITECTURE decision 2)."""
+"""The DuckDB owner: only the API process opens analytics.duckdb (ARCHITECTURE decision 2).
+
+Definitions every metric shares (the pandas reference in `reference.py` follows them too):
+
+- A point's duration is the time until the session's next point, capped at
+  `MAX_POINT_GAP_S` so a gap in the video does not count as dwell; the last point lasts 0 s.
+  Time weights therefore come from `t` differences, never from counting points, so 3 fps
+  and 10 fps sessions weigh the same.
+- A *run* is a maximal sequence of consecutive points in one zone; its duration is the sum
+  of its points' durations. Runs are stored once at ingest (`zone_runs`); the visit threshold
+  is applied at query time (see `dwell.py`).
+- A point is *still* when the speed of its smoothed position (mean over +-`SMOOTH_HALF_WINDOW_S`)
+  towards the next point is below `STOP_SPEED_MPS`; a *still run* is a maximal sequence of
+  still points (`still_runs`), a stop when it lasts long enough (query parameter).
+- Heatmap cells at the sizes in `CELL_SIZES_M` are counted once at ingest per session and
+  UTC hour (`cells`): seconds, points and entries (points whose previous point was in another cell).
+- Hours of day and weekdays are UTC; a run belongs to the hour it starts in.
+"""
 
 from __future__ import annotations
 
 import threading
-from collections.abc import Iterator
+from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 
 import duckdb
+
+MAX_POINT_GAP_S = 2.0
+SMOOTH_HALF_WINDOW_S = 1.5
+STOP_SPEED_MPS = 0.3
+CELL_SIZES_M = (0.5, 1.0, 2.0)
 
 POINTS_DDL = """
 CREATE TABLE IF NOT EXISTS points (
@@ -24,7 +46,10 @@ CREATE TABLE IF NOT EXISTS points (
     zone_id SMALLINT NOT NULL,
     zone_confidence REAL,
     position_sigma_m REAL,
-    source VARCHAR NOT NULL
+    source VARCHAR NOT NULL,
+    dur_s DOUBLE NOT NULL,
+    speed_mps DOUBLE,
+    hour_ts TIMESTAMP NOT NULL
 )
 """
 
@@ -41,6 +66,170 @@ CREATE TABLE IF NOT EXISTS ingested_sessions (
 )
 """
 
+DERIVED_DDL = (
+    """
+    CREATE TABLE IF NOT EXISTS zone_runs (
+        session_id VARCHAR NOT NULL,
+        store_id VARCHAR NOT NULL,
+        source VARCHAR NOT NULL,
+        run_index INTEGER NOT NULL,
+        zone_id SMALLINT NOT NULL,
+        start_t DOUBLE NOT NULL,
+        end_t DOUBLE NOT NULL,
+        start_ts TIMESTAMP NOT NULL,
+        duration_s DOUBLE NOT NULL,
+        n_points INTEGER NOT NULL
+    )
+    """,
+    """
+    CREATE TABLE IF NOT EXISTS still_runs (
+        session_id VARCHAR NOT NULL,
+        store_id VARCHAR NOT NULL,
+        source VARCHAR NOT NULL,
+        run_index INTEGER NOT NULL,
+        zone_id SMALLINT NOT NULL,
+        start_t DOUBLE NOT NULL,
+        start_ts TIMESTAMP NOT NULL,
+        duration_s DOUBLE NOT NULL,
+        x DOUBLE NOT NULL,
+        y DOUBLE NOT NULL
+    )
+    """,
+    """
+    CREATE TABLE IF NOT EXISTS cells (
+        session_id VARCHAR NOT NULL,
+        store_id VARCHAR NOT NULL,
+        source VARCHAR NOT NULL,
+        hour_ts TIMESTAMP NOT NULL,
+        cell_m REAL NOT NULL,
+        ix INTEGER NOT NULL,
+        iy INTEGER NOT NULL,
+        seconds DOUBLE NOT NULL,
+        n_points INTEGER NOT NULL,
+        entries INTEGER NOT NULL
+    )
+    """,
+    """
+    CREATE TABLE IF NOT EXISTS session_hours (
+        session_id VARCHAR NOT NULL,
+        store_id VARCHAR NOT NULL,
+        source VARCHAR NOT NULL,
+        hour_ts TIMESTAMP NOT NULL,
+        zone_id SMALLINT NOT NULL,
+        seconds DOUBLE NOT NULL,
+        still_s DOUBLE NOT NULL,
+        n_points INTEGER NOT NULL
+    )
+    """,
+)
+
+
+def _cell_cols(prefix: str = "") -> str:
+    return ", ".join(
+        f"CAST(floor(CAST({prefix}x AS DOUBLE) / {s!r}) AS INTEGER) AS ix{k},"
+        f" CAST(floor(CAST({prefix}y AS DOUBLE) / {s!r}) AS INTEGER) AS iy{k}"
+        for k, s in enumerate(CELL_SIZES_M)
+    )
+
+
+_H = repr(SMOOTH_HALF_WINDOW_S)
+_SMOOTH = f"PARTITION BY session_id ORDER BY t RANGE BETWEEN {_H} PRECEDING AND {_H} FOLLOWING"
+_ENTER = ", ".join(
+    f"CAST(coalesce(lag(ix{k}) OVER s <> ix{k} OR lag(iy{k}) OVER s <> iy{k}, true) AS INTEGER)"
+    f" AS enter{k}"
+    for k in range(len(CELL_SIZES_M))
+)
+
+# One pass per window level; every level shares PARTITION BY session ORDER BY t, frame_index.
+STAGE_SQL = f"""
+CREATE TEMP TABLE _stage AS
+WITH raw AS (
+    SELECT session_id, store_id, frame_index, t, ts, x, y, u, v, heading_deg, zone_id,
+           zone_confidence, position_sigma_m, source,
+           date_trunc('hour', timezone('UTC', ts)) AS hour_ts, {_cell_cols()}
+    FROM read_parquet($files)
+    WHERE list_contains($sessions, session_id)
+),
+w1 AS (
+    SELECT *,
+        least(coalesce(lead(t) OVER s - t, 0.0), {MAX_POINT_GAP_S!r}) AS dur_s,
+        lead(t) OVER s AS next_t,
+        avg(CAST(x AS DOUBLE)) OVER ({_SMOOTH}) AS sx,
+        avg(CAST(y AS DOUBLE)) OVER ({_SMOOTH}) AS sy,
+        CAST(coalesce(lag(zone_id) OVER s <> zone_id, true) AS INTEGER) AS zone_change,
+        {_ENTER}
+    FROM raw
+    WINDOW s AS (PARTITION BY session_id ORDER BY t, frame_index)
+),
+w2 AS (
+    SELECT *,
+        sqrt(power(lead(sx) OVER s - sx, 2) + power(lead(sy) OVER s - sy, 2))
+            / nullif(next_t - t, 0.0) AS fwd_speed
+    FROM w1
+    WINDOW s AS (PARTITION BY session_id ORDER BY t, frame_index)
+),
+w3 AS (
+    SELECT *, coalesce(fwd_speed, lag(fwd_speed) OVER s) AS speed_mps
+    FROM w2
+    WINDOW s AS (PARTITION BY session_id ORDER BY t, frame_index)
+),
+w4 AS (
+    SELECT *, coalesce(speed_mps < {STOP_SPEED_MPS!r}, false) AS still FROM w3
+),
+w5 AS (
+    SELECT *, CAST(coalesce(lag(still) OVER s <> still, true) AS INTEGER) AS still_change
+    FROM w4
+    WINDOW s AS (PARTITION BY session_id ORDER BY t, frame_index)
+)
+SELECT * EXCLUDE (next_t, sx, sy, fwd_speed),
+    sum(zone_change) OVER s AS zone_run,
+    sum(still_change) OVER s AS still_run
+FROM w5
+WINDOW s AS (PARTITION BY session_id ORDER BY t, frame_index ROWS UNBOUNDED PRECEDING)
+"""
+
+DERIVE_SQL = (
+    """
+    INSERT INTO points SELECT session_id, store_id, frame_index, t, ts, x, y, u, v, heading_deg,
+        zone_id, zone_confidence, position_sigma_m, source, dur_s, speed_mps, hour_ts
+    FROM _stage ORDER BY session_id, t, frame_index
+    """,
+    """
+    INSERT INTO ingested_sessions (session_id, store_id, source, start_ts, end_ts, duration_s,
+        n_points)
+    SELECT session_id, any_value(store_id), any_value(source), min(ts), max(ts),
+        max(t) - min(t), count(*)
+    FROM _stage GROUP BY session_id
+    """,
+    """
+    INSERT INTO zone_runs
+    SELECT session_id, any_value(store_id), any_value(source), zone_run, any_value(zone_id),
+        min(t), max(t) + arg_max(dur_s, t), timezone('UTC', min(ts)), sum(dur_s), count(*)
+    FROM _stage GROUP BY session_id, zone_run
+    """,
+    """
+    INSERT INTO still_runs
+    SELECT session_id, any_value(store_id), any_value(source), still_run, arg_min(zone_id, t),
+        min(t), timezone('UTC', min(ts)), sum(dur_s), avg(CAST(x AS DOUBLE)), avg(CAST(y AS DOUBLE))
+    FROM _stage WHERE still GROUP BY session_id, still_run
+    """,
+    *(
+        f"""
+        INSERT INTO cells
+        SELECT session_id, any_value(store_id), any_value(source), hour_ts, {s!r}, ix{k}, iy{k},
+            sum(dur_s), count(*), sum(enter{k})
+        FROM _stage GROUP BY session_id, hour_ts, ix{k}, iy{k}
+        """
+        for k, s in enumerate(CELL_SIZES_M)
+    ),
+    """
+    INSERT INTO session_hours
+    SELECT session_id, any_value(store_id), any_value(source), hour_ts, zone_id, sum(dur_s),
+        sum(CASE WHEN still THEN dur_s ELSE 0.0 END), count(*)
+    FROM _stage GROUP BY session_id, hour_ts, zone_id
+    """,
+)
+
 
 class AnalyticsDB:
     """One read-write DuckDB connection; readers use per-call cursors (MVCC snapshots)."""
@@ -52,8 +241,11 @@ class AnalyticsDB:
         self._con = duckdb.connect(str(path))
         self._write_lock = threading.Lock()
         with self._write_lock:
+            self._con.execute("SET TimeZone = 'UTC'")
             self._con.execute(POINTS_DDL)
             self._con.execute(SESSIONS_DDL)
+            for ddl in DERIVED_DDL:
+                self._con.execute(ddl)
 
     def close(self) -> None:
         self._con.close()
@@ -68,54 +260,63 @@ class AnalyticsDB:
             cur.close()
 
     def ingest_session(self, parquet_path: Path | str, session_id: str) -> int:
-        """Replace one session's points with the Parquet file's, in one transaction."""
+        """Replace one session's points (and derived rows) with the Parquet file's, atomically."""
+        return self.ingest_sessions([(parquet_path, session_id)])
+
+    def ingest_sessions(self, items: Sequence[tuple[Path | str, str]]) -> int:
+        """Replace several sessions in one transaction (bulk loads); returns the points ingested."""
+        if not items:
+            return 0
+        files = sorted({str(p) for p, _ in items})
+        sessions = sorted({s for _, s in items})
         with self._write_lock, self.cursor() as cur:
             cur.execute("BEGIN TRANSACTION")
             try:
-                self._delete(cur, session_id)
-                cur.execute(
-                    "INSERT INTO points SELECT session_id, store_id, frame_index, t, ts, x, y, u, v,"
-                    " heading_deg, zone_id, zone_confidence, position_sigma_m, source"
-                    " FROM read_parquet(?) WHERE session_id = ? ORDER BY frame_index",
-                    [str(parquet_path), session_id],
+                self._delete(cur, sessions)
+                cur.execute("DROP TABLE IF EXISTS _stage")
+                cur.execute(STAGE_SQL, {"files": files, "sessions": sessions})
+                counts = dict(
+                    cur.execute("SELECT session_id, count(*) FROM _stage GROUP BY ALL").fetchall()
                 )
-                row = cur.execute(
-                    "SELECT count(*), min(ts), max(ts), max(t), any_value(store_id), any_value(source)"
-                    " FROM points WHERE session_id = ?",
-                    [session_id],
-                ).fetchone()
-                assert row is not None
-                n = int(row[0])
-                if n == 0:
-                    raise ValueError(f"{parquet_path} holds no points for session {session_id}")
-                cur.execute(
-                    "INSERT INTO ingested_sessions (session_id, store_id, source, start_ts, end_ts,"
-                    " duration_s, n_points) VALUES (?, ?, ?, ?, ?, ?, ?)",
-                    [session_id, row[4], row[5], row[1], row[2], float(row[3] or 0.0), n],
-                )
+                missing = [s for s in sessions if s not in counts]
+                if missing:
+                    raise ValueError(f"{files[0]} holds no points for session {missing[0]}")
+                for sql in DERIVE_SQL:
+                    cur.execute(sql)
                 for hook in self.ingest_hooks:
-                    hook(cur, session_id)
+                    for sid in sessions:
+                        hook(cur, sid)
+                cur.execute("DROP TABLE _stage")
                 cur.execute("COMMIT")
             except BaseException:
                 cur.execute("ROLLBACK")
                 raise
-        return n
+        return int(sum(counts.values()))
 
     def delete_session(self, session_id: str) -> None:
         """Remove a session from every analytics table."""
         with self._write_lock, self.cursor() as cur:
             cur.execute("BEGIN TRANSACTION")
             try:
-                self._delete(cur, session_id)
+                self._delete(cur, [session_id])
                 cur.execute("COMMIT")
             except BaseException:
                 cur.execute("ROLLBACK")
                 raise
 
-    def _delete(self, cur: duckdb.DuckDBPyConnection, session_id: str) -> None:
+    def _delete(self, cur: duckdb.DuckDBPyConnection, session_ids: list[str]) -> None:
         for table in self.session_tables:
-            cur.execute(f"DELETE FROM {table} WHERE session_id = ?", [session_id])
+            cur.execute(f"DELETE FROM {table} WHERE list_contains(?, session_id)", [session_ids])
 
-    # Derived tables (analytics) register here: a hook fills them inside the ingest transaction.
-    session_tables: tuple[str, ...] = ("points", "ingested_sessions")
+    # Every table keyed by session; a replace deletes from all of them in the same transaction.
+    session_tables: tuple[str, ...] = (
+        "points",
+        "ingested_sessions",
+        "zone_runs",
+        "still_runs",
+        "cells",
+        "session_hours",
+    )
+    # Extra derived tables of other modules: called as hook(cursor, session_id) inside the ingest
+    # transaction, after the built-in tables are filled.
     ingest_hooks: tuple = ()

@@ -1,0 +1,98 @@
+"""Dwell per zone: total time, share, visits, mean/median visit, reach, over DuckDB `zone_runs`.
+
+A visit (a "stay") is built at query time from the runs stored at ingest: runs shorter than
+`min_visit_s` are pass-throughs and drop out, then consecutive runs left in the same zone merge
+into one stay whose duration is the sum of theirs (the dropped pass-through time counts for no
+zone). Runs with a negative zone id (outside every zone) never count.
+"""
+
+from __future__ import annotations
+
+from backend.analytics.db import AnalyticsDB
+from backend.analytics.filters import AnalyticsFilters
+from backend.analytics.schemas import DwellResult, DwellRow, StoreGeometry
+
+DEFAULT_MIN_VISIT_S = 5.0
+
+
+def stays_cte(where: str) -> str:
+    """`WITH ... stays AS (...)`: one row per stay; params: the WHERE's, then min_visit_s."""
+    return f"""
+    WITH kept AS (
+        SELECT session_id, run_index, zone_id, start_t, end_t, start_ts, duration_s
+        FROM zone_runs {where} AND zone_id >= 0 AND duration_s >= ?
+    ),
+    marked AS (
+        SELECT *, CAST(coalesce(lag(zone_id) OVER w <> zone_id, true) AS INTEGER) AS new_stay
+        FROM kept WINDOW w AS (PARTITION BY session_id ORDER BY run_index)
+    ),
+    numbered AS (
+        SELECT *, sum(new_stay) OVER (PARTITION BY session_id ORDER BY run_index
+            ROWS UNBOUNDED PRECEDING) AS stay_index
+        FROM marked
+    ),
+    stays AS (
+        SELECT session_id, stay_index, any_value(zone_id) AS zone_id, min(start_t) AS start_t,
+            max(end_t) AS end_t, min(start_ts) AS start_ts, sum(duration_s) AS duration_s,
+            count(*) AS n_runs
+        FROM numbered GROUP BY session_id, stay_index
+    )
+    """
+
+
+def active_sessions(db: AnalyticsDB, filters: AnalyticsFilters) -> int:
+    """Sessions with any time inside the filter (the denominator of reach)."""
+    where, params = filters.where("hour_ts")
+    with db.cursor() as cur:
+        row = cur.execute(
+            f"SELECT count(DISTINCT session_id) FROM session_hours {where}", params
+        ).fetchone()
+    return int(row[0]) if row else 0
+
+
+def dwell(
+    db: AnalyticsDB,
+    filters: AnalyticsFilters,
+    geometry: StoreGeometry,
+    *,
+    min_visit_s: float = DEFAULT_MIN_VISIT_S,
+) -> DwellResult:
+    """Dwell per zone of the store, every zone listed (zeros where nobody stayed)."""
+    where, params = filters.where("start_ts")
+    sql = (
+        stays_cte(where)
+        + """
+    SELECT zone_id, sum(duration_s), count(*), avg(duration_s), median(duration_s),
+        count(DISTINCT session_id)
+    FROM stays GROUP BY zone_id
+    """
+    )
+    with db.cursor() as cur:
+        rows = {int(r[0]): r for r in cur.execute(sql, [*params, min_visit_s]).fetchall()}
+    n_sessions = active_sessions(db, filters)
+    total = float(sum(r[1] for r in rows.values()))
+    zone_ids = [z.id for z in geometry.zones] + sorted(set(rows) - {z.id for z in geometry.zones})
+    zmap = geometry.zone_map()
+    out = []
+    for zid in zone_ids:
+        z = zmap.get(zid)
+        r = rows.get(zid)
+        t = float(r[1]) if r else 0.0
+        out.append(
+            DwellRow(
+                zone_id=zid,
+                zone_name=z.name if z else f"zone {zid}",
+                department=z.department if z else "unknown",
+                color=z.color if z else "#999999",
+                total_s=t,
+                share_of_time=t / total if total > 0 else 0.0,
+                visits=int(r[2]) if r else 0,
+                mean_visit_s=float(r[3]) if r else None,
+                median_visit_s=float(r[4]) if r else None,
+                sessions=int(r[5]) if r else 0,
+                reach=(int(r[5]) / n_sessions) if r and n_sessions else 0.0,
+            )
+        )
+    return DwellResult(
+        filters=filters, min_visit_s=min_visit_s, sessions=n_sessions, total_s=total, zones=out
+    )

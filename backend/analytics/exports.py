@@ -1,0 +1,195 @@
+"""Exports for analysts: trajectories, visits, dwell, transitions and the heatmap grid.
+
+Every dataset is produced as Arrow record batches with the views' filters, then written as CSV
+(streamed, UTF-8, header row, ISO 8601 timestamps, spreadsheet formulas escaped) or Parquet.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import tempfile
+from collections.abc import Iterator
+from datetime import date, datetime
+from typing import Any, Literal
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from backend.analytics.db import AnalyticsDB
+from backend.analytics.dwell import DEFAULT_MIN_VISIT_S, dwell, stays_cte
+from backend.analytics.filters import AnalyticsFilters
+from backend.analytics.heatmap import Metric, Normalize, heatmap
+from backend.analytics.schemas import StoreGeometry
+from backend.analytics.transitions import transitions
+
+Dataset = Literal["trajectories", "visits", "dwell", "transitions", "heatmap"]
+DATASETS: tuple[str, ...] = ("trajectories", "visits", "dwell", "transitions", "heatmap")
+BATCH_ROWS = 65_536
+# A spreadsheet runs a cell starting with one of these as a formula (CSV injection).
+FORMULA_PREFIXES = ("=", "+", "-", "@", "\t", "\r")
+
+
+def _zones_table(geometry: StoreGeometry) -> pa.Table:
+    return pa.table(
+        {
+            "zone_id": pa.array([z.id for z in geometry.zones], pa.int16()),
+            "zone_name": [z.name for z in geometry.zones],
+            "department": [z.department for z in geometry.zones],
+        }
+    )
+
+
+def _query_batches(
+    db: AnalyticsDB, sql: str, params: list[object], geometry: StoreGeometry
+) -> Iterator[pa.RecordBatch]:
+    with db.cursor() as cur:
+        cur.register("zones_v", _zones_table(geometry))
+        reader: pa.RecordBatchReader = cur.sql(sql, params=params).to_arrow_reader(BATCH_ROWS)
+        yield from reader
+
+
+def dataset_batches(
+    db: AnalyticsDB,
+    dataset: Dataset,
+    filters: AnalyticsFilters,
+    geometry: StoreGeometry,
+    *,
+    min_visit_s: float = DEFAULT_MIN_VISIT_S,
+    cell_m: float = 1.0,
+    metric: Metric = "occupancy",
+    unique_sessions: bool = False,
+    normalize: Normalize = "seconds",
+) -> Iterator[pa.RecordBatch]:
+    """The rows of one dataset as Arrow batches (trajectories stream straight from DuckDB)."""
+    if dataset == "trajectories":
+        where, params = filters.where("timezone('UTC', ts)")
+        sql = f"""
+        SELECT p.session_id, p.store_id, p.source, p.frame_index, p.t, p.ts, p.x, p.y,
+            p.heading_deg, p.zone_id, z.zone_name, z.department, p.zone_confidence,
+            p.position_sigma_m, p.dur_s, p.speed_mps
+        FROM (SELECT * FROM points {where}) p LEFT JOIN zones_v z USING (zone_id)
+        ORDER BY p.session_id, p.t, p.frame_index
+        """
+        yield from _query_batches(db, sql, params, geometry)
+    elif dataset == "visits":
+        where, params = filters.where("start_ts")
+        sql = (
+            stays_cte(where)
+            + """
+        SELECT s.session_id, r.source, s.stay_index AS visit_index, s.zone_id, z.zone_name,
+            z.department, timezone('UTC', s.start_ts) AS start_ts, s.start_t, s.end_t,
+            s.duration_s, s.n_runs
+        FROM stays s LEFT JOIN zones_v z USING (zone_id)
+        LEFT JOIN ingested_sessions r USING (session_id)
+        ORDER BY s.session_id, s.stay_index
+        """
+        )
+        yield from _query_batches(db, sql, [*params, min_visit_s], geometry)
+    elif dataset == "dwell":
+        d = dwell(db, filters, geometry, min_visit_s=min_visit_s)
+        rows = [r.model_dump() for r in d.zones]
+        yield pa.RecordBatch.from_pylist(rows) if rows else pa.record_batch({"zone_id": []})
+    elif dataset == "transitions":
+        tr = transitions(db, filters, geometry, min_visit_s=min_visit_s)
+        names = dict(zip(tr.zone_ids, tr.zone_names, strict=True))
+        rows = [
+            {
+                "from_zone": t.from_zone,
+                "from_name": names[t.from_zone],
+                "to_zone": t.to_zone,
+                "to_name": names[t.to_zone],
+                "count": t.count,
+                "probability": t.probability,
+            }
+            for t in tr.transitions
+        ]
+        schema = pa.schema(
+            [
+                ("from_zone", pa.int64()),
+                ("from_name", pa.string()),
+                ("to_zone", pa.int64()),
+                ("to_name", pa.string()),
+                ("count", pa.int64()),
+                ("probability", pa.float64()),
+            ]
+        )
+        yield pa.RecordBatch.from_pylist(rows, schema=schema)
+    elif dataset == "heatmap":
+        h = heatmap(
+            db,
+            filters,
+            geometry,
+            cell_m=cell_m,
+            metric=metric,
+            unique_sessions=unique_sessions,
+            normalize=normalize,
+        )
+        ix = [i for _ in range(h.ny) for i in range(h.nx)]
+        iy = [j for j in range(h.ny) for _ in range(h.nx)]
+        yield pa.RecordBatch.from_pydict(
+            {
+                "ix": ix,
+                "iy": iy,
+                "x0_m": [i * h.cell_m for i in ix],
+                "y0_m": [j * h.cell_m for j in iy],
+                "x1_m": [(i + 1) * h.cell_m for i in ix],
+                "y1_m": [(j + 1) * h.cell_m for j in iy],
+                "value": [h.values[j][i] for i, j in zip(ix, iy, strict=True)],
+                "metric": [h.metric] * len(ix),
+                "normalize": [h.normalize] * len(ix),
+            }
+        )
+    else:
+        raise ValueError(f"unknown dataset {dataset!r}; one of {', '.join(DATASETS)}")
+
+
+def escape_cell(value: Any) -> str:
+    """One CSV cell: ISO timestamps, text that a spreadsheet would run as a formula quoted."""
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, datetime | date):
+        return value.isoformat()
+    if isinstance(value, int | float):
+        return repr(value)
+    text = str(value)
+    if text.startswith(FORMULA_PREFIXES):
+        return "'" + text
+    return text
+
+
+def csv_stream(batches: Iterator[pa.RecordBatch]) -> Iterator[bytes]:
+    """UTF-8 CSV with a header row, one chunk per batch, so memory stays flat."""
+    buf = io.StringIO()
+    writer = csv.writer(buf, lineterminator="\r\n")
+    header_done = False
+    for batch in batches:
+        if not header_done:
+            writer.writerow([escape_cell(n) for n in batch.schema.names])
+            header_done = True
+        cols = [c.to_pylist() for c in batch.columns]
+        for row in zip(*cols, strict=True):
+            writer.writerow([escape_cell(v) for v in row])
+        yield buf.getvalue().encode("utf-8")
+        buf.seek(0)
+        buf.truncate()
+    if not header_done:
+        yield b""
+
+
+def parquet_stream(batches: Iterator[pa.RecordBatch], chunk: int = 1 << 20) -> Iterator[bytes]:
+    """A Parquet file written to a spooled temp file (its footer comes last), then streamed."""
+    with tempfile.SpooledTemporaryFile(max_size=64 << 20) as tmp:
+        writer: pq.ParquetWriter | None = None
+        for batch in batches:
+            if writer is None:
+                writer = pq.ParquetWriter(tmp, batch.schema, compression="zstd")
+            writer.write_batch(batch)
+        if writer is None:
+            writer = pq.ParquetWriter(tmp, pa.schema([]), compression="zstd")
+        writer.close()
+        tmp.seek(0)
+        while data := tmp.read(chunk):
+            yield data

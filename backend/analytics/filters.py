@@ -1,0 +1,74 @@
+"""The filters every analytics view takes, and their SQL WHERE clause with bound parameters."""
+
+from __future__ import annotations
+
+from datetime import UTC, date, datetime, time, timedelta
+from typing import Literal
+
+from pydantic import BaseModel, Field, field_validator
+
+Source = Literal["localized", "simulated", "ground_truth"]
+
+
+class AnalyticsFilters(BaseModel):
+    """Store, UTC date range (inclusive), hours of day, ISO weekdays, sessions and data sources."""
+
+    store_id: str = Field(min_length=1, max_length=64)
+    date_from: date | None = Field(None, description="first UTC day included")
+    date_to: date | None = Field(None, description="last UTC day included")
+    hours: list[int] | None = Field(None, description="UTC hours of day 0..23; empty/None = all")
+    weekdays: list[int] | None = Field(None, description="ISO weekdays 1=Mon..7=Sun")
+    session_ids: list[str] | None = Field(None, max_length=10_000)
+    sources: list[Source] | None = Field(None, description="default: every source")
+
+    @field_validator("hours")
+    @classmethod
+    def _hours(cls, v: list[int] | None) -> list[int] | None:
+        if v and any(h < 0 or h > 23 for h in v):
+            raise ValueError("hours must be 0..23")
+        return sorted(set(v)) if v else None
+
+    @field_validator("weekdays")
+    @classmethod
+    def _weekdays(cls, v: list[int] | None) -> list[int] | None:
+        if v and any(d < 1 or d > 7 for d in v):
+            raise ValueError("weekdays must be 1 (Monday) .. 7 (Sunday)")
+        return sorted(set(v)) if v else None
+
+    def with_dates(self, date_from: date | None, date_to: date | None) -> AnalyticsFilters:
+        """The same filters over another date range (period comparison)."""
+        return self.model_copy(update={"date_from": date_from, "date_to": date_to})
+
+    def where(self, ts_col: str = "start_ts", alias: str = "") -> tuple[str, list[object]]:
+        """`WHERE ...` over a table with store_id, source, session_id and a UTC TIMESTAMP column.
+
+        Only the placeholders are formatted into the SQL; every value is a bound parameter.
+        `ts_col` and `alias` are code constants of the calling module, never user input.
+        """
+        p = f"{alias}." if alias else ""
+        ts = f"{p}{ts_col}"
+        clauses = [f"{p}store_id = ?"]
+        params: list[object] = [self.store_id]
+        if self.sources:
+            clauses.append(f"list_contains(?, {p}source)")
+            params.append(list(self.sources))
+        if self.session_ids:
+            clauses.append(f"list_contains(?, {p}session_id)")
+            params.append(list(self.session_ids))
+        if self.date_from is not None:
+            clauses.append(f"{ts} >= ?")
+            params.append(_utc_naive(self.date_from))
+        if self.date_to is not None:
+            clauses.append(f"{ts} < ?")
+            params.append(_utc_naive(self.date_to + timedelta(days=1)))
+        if self.hours:
+            clauses.append(f"list_contains(?, CAST(hour({ts}) AS INTEGER))")
+            params.append(list(self.hours))
+        if self.weekdays:
+            clauses.append(f"list_contains(?, CAST(isodow({ts}) AS INTEGER))")
+            params.append(list(self.weekdays))
+        return "WHERE " + " AND ".join(clauses), params
+
+
+def _utc_naive(d: date) -> datetime:
+    return datetime.combine(d, time(0), tzinfo=UTC).replace(tzinfo=None)

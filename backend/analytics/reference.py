@@ -1,0 +1,222 @@
+"""Independent pandas implementations of every metric, from the raw points.
+
+They follow the definitions in `db.py`'s docstring step by step, without the ingest-time
+tables, and serve two purposes: property tests compare the DuckDB views with them, and
+`egocart bench analytics` times them as the baseline.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+
+from backend.analytics.db import MAX_POINT_GAP_S, SMOOTH_HALF_WINDOW_S, STOP_SPEED_MPS
+from backend.analytics.filters import AnalyticsFilters
+
+
+def prepare(points: pd.DataFrame) -> pd.DataFrame:
+    """Sorted points with each point's duration, smoothed speed, still flag and UTC hour."""
+    df = points.sort_values(["session_id", "t", "frame_index"], kind="stable").reset_index(
+        drop=True
+    )
+    df["session_id"] = df["session_id"].astype(str)
+    df["source"] = df["source"].astype(str)
+    g = df.groupby("session_id", sort=False)
+    next_t = g["t"].shift(-1)
+    df["dur_s"] = (next_t - df["t"]).clip(upper=MAX_POINT_GAP_S).fillna(0.0)
+    ts = pd.to_datetime(df["ts"], utc=True).dt.tz_convert(None)
+    df["ts_utc"] = ts
+    df["hour_ts"] = ts.dt.floor("h")
+    t = df["t"].to_numpy()
+    x = df["x"].to_numpy().astype(np.float64)
+    y = df["y"].to_numpy().astype(np.float64)
+    sx = np.empty(len(df))
+    sy = np.empty(len(df))
+    # Mean position over the points within +-H seconds of each point, per session.
+    codes = g.ngroup().to_numpy()
+    bounds = np.flatnonzero(np.diff(codes)) + 1
+    starts = np.concatenate([[0], bounds])
+    ends = np.concatenate([bounds, [len(df)]])
+    for a, b in zip(starts, ends, strict=True):
+        ts_ = t[a:b]
+        lo = np.searchsorted(ts_, ts_ - SMOOTH_HALF_WINDOW_S, side="left")
+        hi = np.searchsorted(ts_, ts_ + SMOOTH_HALF_WINDOW_S, side="right")
+        cx = np.concatenate([[0.0], np.cumsum(x[a:b])])
+        cy = np.concatenate([[0.0], np.cumsum(y[a:b])])
+        sx[a:b] = (cx[hi] - cx[lo]) / (hi - lo)
+        sy[a:b] = (cy[hi] - cy[lo]) / (hi - lo)
+    df["_sx"], df["_sy"] = sx, sy
+    g = df.groupby("session_id", sort=False)
+    dt = next_t - df["t"]
+    dist = np.hypot(g["_sx"].shift(-1) - df["_sx"], g["_sy"].shift(-1) - df["_sy"])
+    fwd = pd.Series(dist, index=df.index) / dt.where(dt != 0)
+    df["speed_mps"] = fwd.fillna(fwd.groupby(df["session_id"]).shift(1))
+    df["still"] = (df["speed_mps"] < STOP_SPEED_MPS).fillna(False).astype(bool)
+    return df.drop(columns=["_sx", "_sy"])
+
+
+def session_mask(df: pd.DataFrame, f: AnalyticsFilters) -> pd.Series:
+    m = df["store_id"] == f.store_id
+    if f.sources:
+        m &= df["source"].isin(f.sources)
+    if f.session_ids:
+        m &= df["session_id"].isin(f.session_ids)
+    return m
+
+
+def time_mask(ts: pd.Series, f: AnalyticsFilters) -> pd.Series:
+    """Date range (inclusive, UTC days), hours of day and ISO weekdays on naive UTC times."""
+    m = pd.Series(True, index=ts.index)
+    if f.date_from is not None:
+        m &= ts >= pd.Timestamp(f.date_from)
+    if f.date_to is not None:
+        m &= ts < pd.Timestamp(f.date_to) + pd.Timedelta(days=1)
+    if f.hours:
+        m &= ts.dt.hour.isin(f.hours)
+    if f.weekdays:
+        m &= (ts.dt.day_of_week + 1).isin(f.weekdays)
+    return m
+
+
+def runs(df: pd.DataFrame, key: str = "zone_id") -> pd.DataFrame:
+    """Maximal runs of equal `key` per session: zone, start time, duration."""
+    g = df.groupby("session_id", sort=False)
+    change = (g[key].shift(1) != df[key]) | g.cumcount().eq(0)
+    rid = change.astype(np.int64).groupby(df["session_id"]).cumsum()
+    out = (
+        df.assign(_run=rid)
+        .groupby(["session_id", "_run"], sort=True)
+        .agg(
+            store_id=("store_id", "first"),
+            source=("source", "first"),
+            zone_id=("zone_id", "first"),
+            value=(key, "first"),
+            start_ts=("ts_utc", "first"),
+            duration_s=("dur_s", "sum"),
+            x=("x", "mean"),
+            y=("y", "mean"),
+        )
+        .reset_index()
+    )
+    return out
+
+
+def stays(df: pd.DataFrame, f: AnalyticsFilters, min_visit_s: float) -> pd.DataFrame:
+    """Runs at least `min_visit_s` long inside the filter, neighbours in one zone merged."""
+    r = runs(df[session_mask(df, f)])
+    r = r[time_mask(r["start_ts"], f) & (r["zone_id"] >= 0) & (r["duration_s"] >= min_visit_s)]
+    r = r.sort_values(["session_id", "_run"])
+    new = r.groupby("session_id")["zone_id"].shift(1) != r["zone_id"]
+    r = r.assign(_stay=new.astype(np.int64).groupby(r["session_id"]).cumsum())
+    return (
+        r.groupby(["session_id", "_stay"], sort=True)
+        .agg(zone_id=("zone_id", "first"), duration_s=("duration_s", "sum"))
+        .reset_index()
+    )
+
+
+def active_sessions(df: pd.DataFrame, f: AnalyticsFilters) -> int:
+    m = session_mask(df, f) & time_mask(df["hour_ts"], f)
+    return int(df.loc[m, "session_id"].nunique())
+
+
+def dwell(df: pd.DataFrame, f: AnalyticsFilters, min_visit_s: float = 5.0) -> pd.DataFrame:
+    """Per zone: total_s, share, visits, mean, median, sessions, reach (zones with stays only)."""
+    s = stays(df, f, min_visit_s)
+    out = s.groupby("zone_id").agg(
+        total_s=("duration_s", "sum"),
+        visits=("duration_s", "size"),
+        mean_visit_s=("duration_s", "mean"),
+        median_visit_s=("duration_s", "median"),
+        sessions=("session_id", "nunique"),
+    )
+    out["share_of_time"] = out["total_s"] / out["total_s"].sum()
+    n = active_sessions(df, f)
+    out["reach"] = out["sessions"] / n if n else 0.0
+    return out
+
+
+def transitions(
+    df: pd.DataFrame, f: AnalyticsFilters, min_visit_s: float = 5.0
+) -> tuple[dict[tuple[int, int], int], dict[int, int], dict[int, int]]:
+    """(moves {(from, to): count}, entry zone counts, exit zone counts)."""
+    s = stays(df, f, min_visit_s)
+    prev = s.groupby("session_id")["zone_id"].shift(1)
+    pairs = pd.DataFrame({"a": prev, "b": s["zone_id"]}).dropna()
+    counted = pairs.groupby(["a", "b"]).size().reset_index(name="n")
+    moves = {(int(a), int(b)): int(c) for a, b, c in counted.itertuples(index=False)}
+    first = s.groupby("session_id")["zone_id"].first().value_counts()
+    last = s.groupby("session_id")["zone_id"].last().value_counts()
+    return (
+        moves,
+        {int(k): int(v) for k, v in zip(first.index, first.to_numpy(), strict=True)},
+        {int(k): int(v) for k, v in zip(last.index, last.to_numpy(), strict=True)},
+    )
+
+
+def heatmap(
+    df: pd.DataFrame,
+    f: AnalyticsFilters,
+    *,
+    cell_m: float,
+    metric: str = "occupancy",
+    unique_sessions: bool = False,
+) -> dict[tuple[int, int], float]:
+    """{(ix, iy): value} before normalization, for every cell with data."""
+    d = df[session_mask(df, f)]
+    ix = np.floor(d["x"].to_numpy().astype(np.float64) / cell_m).astype(np.int64)
+    iy = np.floor(d["y"].to_numpy().astype(np.float64) / cell_m).astype(np.int64)
+    d = d.assign(ix=ix, iy=iy)
+    g = d.groupby("session_id", sort=False)
+    d = d.assign(
+        entry=(g["ix"].shift(1) != d["ix"]) | (g["iy"].shift(1) != d["iy"]) | g.cumcount().eq(0)
+    )
+    d = d[time_mask(d["hour_ts"], f)]
+    cells = d.groupby(["ix", "iy"])
+    if unique_sessions:
+        if metric == "occupancy":
+            v = cells["session_id"].nunique()
+        else:
+            v = d[d["entry"]].groupby(["ix", "iy"])["session_id"].nunique()
+    else:
+        v = cells["dur_s"].sum() if metric == "occupancy" else cells["entry"].sum()
+    flat = v.reset_index(name="value")
+    return {(int(a), int(b)): float(c) for a, b, c in flat.itertuples(index=False)}
+
+
+def occupancy(df: pd.DataFrame, f: AnalyticsFilters) -> dict[str, pd.DataFrame]:
+    """Sessions, cart-hours and zone dwell per UTC hour of day and per ISO weekday."""
+    d = df[session_mask(df, f) & time_mask(df["hour_ts"], f)]
+    d = d.assign(
+        hod=d["hour_ts"].dt.hour,
+        dow=d["hour_ts"].dt.day_of_week + 1,
+        in_zone=d["dur_s"].where(d["zone_id"] >= 0, 0.0),
+    )
+    out = {}
+    for key in ("hod", "dow"):
+        out[key] = d.groupby(key).agg(
+            sessions=("session_id", "nunique"),
+            cart_hours=("dur_s", lambda s: s.sum() / 3600.0),
+            dwell_s=("in_zone", "sum"),
+        )
+    out["dow_hod"] = d.groupby(["dow", "hod"])["session_id"].nunique().to_frame("sessions")
+    out["zone_hod"] = d[d["zone_id"] >= 0].groupby(["zone_id", "hod"])["dur_s"].sum().to_frame()
+    return out
+
+
+def stops(df: pd.DataFrame, f: AnalyticsFilters, min_stop_s: float = 3.0) -> pd.DataFrame:
+    """Per zone: stops, stop_s, mean, median, sessions (still runs of at least min_stop_s)."""
+    r = runs(df[session_mask(df, f)], key="still")
+    r = r[
+        r["value"].astype(bool)
+        & time_mask(r["start_ts"], f)
+        & (r["duration_s"] >= min_stop_s)
+        & (r["zone_id"] >= 0)
+    ]
+    return r.groupby("zone_id").agg(
+        stops=("duration_s", "size"),
+        stop_s=("duration_s", "sum"),
+        mean_stop_s=("duration_s", "mean"),
+        median_stop_s=("duration_s", "median"),
+        sessions=("session_id", "nunique"),
+    )

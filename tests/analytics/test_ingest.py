@@ -1,0 +1,123 @@
+"""Ingest replaces a session atomically, derived tables included, even under concurrent reads."""
+
+from __future__ import annotations
+
+import threading
+from pathlib import Path
+
+import pytest
+
+from backend.analytics.db import CELL_SIZES_M, AnalyticsDB
+from backend.analytics.dwell import dwell
+from backend.analytics.filters import AnalyticsFilters
+from backend.analytics.schemas import StoreGeometry
+from backend.trajectories.schema import write_parquet_atomic
+from tests.analytics.conftest import STORE, session_table, zone_centre
+
+F = AnalyticsFilters(store_id=STORE.slug)
+
+CONSISTENCY_SQL = """
+SELECT s.session_id, s.n_points,
+    (SELECT count(*) FROM points p WHERE p.session_id = s.session_id),
+    (SELECT sum(n_points) FROM zone_runs r WHERE r.session_id = s.session_id),
+    (SELECT sum(n_points) FROM session_hours h WHERE h.session_id = s.session_id),
+    (SELECT sum(n_points) FROM cells c WHERE c.session_id = s.session_id AND c.cell_m = 1.0),
+    (SELECT sum(duration_s) FROM zone_runs r WHERE r.session_id = s.session_id)
+FROM ingested_sessions s ORDER BY s.session_id
+"""
+
+
+def test_reingesting_a_session_replaces_it_everywhere(
+    db: AnalyticsDB, tmp_path: Path, geometry: StoreGeometry
+) -> None:
+    first = write_parquet_atomic(
+        session_table("s1", [(*zone_centre(0), 60.0)]), tmp_path / "v1.parquet"
+    )
+    second = write_parquet_atomic(
+        session_table("s1", [(*zone_centre(4), 30.0), (*zone_centre(5), 30.0)]),
+        tmp_path / "v2.parquet",
+    )
+    assert db.ingest_session(first, "s1") == 180
+    assert db.ingest_session(first, "s1") == 180  # idempotent: at-least-once delivery is safe
+    before = {z.zone_id for z in dwell(db, F, geometry).zones if z.visits}
+    assert db.ingest_session(second, "s1") == 180
+    after = {z.zone_id for z in dwell(db, F, geometry).zones if z.visits}
+    assert (before, after) == ({0}, {4, 5})
+    with db.cursor() as cur:
+        rows = cur.execute(CONSISTENCY_SQL).fetchall()
+        assert [r[:6] for r in rows] == [("s1", 180, 180, 180, 180, 180)]
+        n_cells = cur.execute("SELECT count(DISTINCT cell_m) FROM cells").fetchone()
+    assert n_cells == (len(CELL_SIZES_M),)
+
+    db.delete_session("s1")
+    with db.cursor() as cur:
+        for table in db.session_tables:
+            assert cur.execute(f"SELECT count(*) FROM {table}").fetchone() == (0,), table
+
+
+def test_a_failed_ingest_leaves_the_previous_version(
+    db: AnalyticsDB, tmp_path: Path, geometry: StoreGeometry
+) -> None:
+    good = write_parquet_atomic(
+        session_table("s1", [(*zone_centre(0), 60.0)]), tmp_path / "good.parquet"
+    )
+    other = write_parquet_atomic(
+        session_table("s2", [(*zone_centre(1), 60.0)]), tmp_path / "other.parquet"
+    )
+    db.ingest_session(good, "s1")
+    with pytest.raises(ValueError, match="no points for session s1"):
+        db.ingest_session(other, "s1")
+    with pytest.raises(Exception):  # noqa: B017 - any DuckDB IO error will do
+        db.ingest_session(tmp_path / "missing.parquet", "s1")
+    rows = {z.zone_id: z.total_s for z in dwell(db, F, geometry).zones if z.visits}
+    assert rows == {0: pytest.approx(60.0 - 1 / 3)}
+
+
+def test_readers_never_see_a_half_replaced_session(db: AnalyticsDB, tmp_path: Path) -> None:
+    versions = {}
+    for sid in ("a", "b", "c"):
+        versions[sid] = [
+            write_parquet_atomic(
+                session_table(sid, [(*zone_centre(0), 40.0)]), tmp_path / f"{sid}-short.parquet"
+            ),
+            write_parquet_atomic(
+                session_table(sid, [(*zone_centre(1), 50.0), (*zone_centre(2), 70.0)], fps=10),
+                tmp_path / f"{sid}-long.parquet",
+            ),
+        ]
+        db.ingest_session(versions[sid][0], sid)
+    valid = {(120, 40.0 - 1 / 3), (1200, 120.0 - 0.1)}
+    stop = threading.Event()
+    problems: list[str] = []
+    reads = [0]
+
+    def writer() -> None:
+        try:
+            for i in range(20):
+                for sid, (short, long) in versions.items():
+                    db.ingest_session(long if i % 2 == 0 else short, sid)
+        finally:
+            stop.set()
+
+    def reader() -> None:
+        while not stop.is_set():
+            with db.cursor() as cur:
+                rows = cur.execute(CONSISTENCY_SQL).fetchall()
+            reads[0] += 1
+            if [r[0] for r in rows] != ["a", "b", "c"]:
+                problems.append(f"sessions seen: {[r[0] for r in rows]}")
+            for sid, n, n_pts, n_runs, n_hours, n_cells, dur in rows:
+                if len({n, n_pts, n_runs, n_hours, n_cells}) != 1:
+                    problems.append(f"{sid}: {n} {n_pts} {n_runs} {n_hours} {n_cells}")
+                if not any(n == vn and abs(dur - vd) < 1e-6 for vn, vd in valid):
+                    problems.append(f"{sid}: {n} points, {dur} s is neither version")
+
+    threads = [threading.Thread(target=writer)] + [
+        threading.Thread(target=reader) for _ in range(3)
+    ]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=120)
+    assert reads[0] > 10
+    assert problems == []
