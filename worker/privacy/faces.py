@@ -43,7 +43,7 @@ def detect_faces(bgr: np.ndarray) -> list[tuple[int, int, int, int]]:
 
 
 def blur_faces(bgr: np.ndarray) -> tuple[np.ndarray, int]:
-    """A copy of the frame with every detected face strongly blurred, and how many were found."""
+    """A copy of the frame with every detected face obscured, and how many were found."""
     out = bgr.copy()
     boxes = detect_faces(bgr)
     h, w = out.shape[:2]
@@ -54,11 +54,7 @@ def blur_faces(bgr: np.ndarray) -> tuple[np.ndarray, int]:
         roi = out[y0:y1, x0:x1]
         if roi.size == 0:
             continue
-        k = max(15, (max(x1 - x0, y1 - y0) // 2) | 1)
-        small = cv2.resize(
-            roi, (max(1, (x1 - x0) // 8), max(1, (y1 - y0) // 8)), interpolation=cv2.INTER_AREA
-        )
-        out[y0:y1, x0:x1] = cv2.GaussianBlur(
-            cv2.resize(small, (x1 - x0, y1 - y0), interpolation=cv2.INTER_LINEAR), (k, k), 0
-        )
+        # Fill with the region's mean colour: a Gaussian blur keeps enough light/dark
+        # structure that the detector itself still finds the face, so nor would it anonymise.
+        out[y0:y1, x0:x1] = roi.reshape(-1, roi.shape[-1]).mean(axis=0).astype(np.uint8)
     return out, len(boxes)

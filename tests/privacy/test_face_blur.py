@@ -1,0 +1,44 @@
+"""Faces are blurred in every frame the product shows."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from tests.support.faces import face_image
+from worker.privacy.faces import blur_faces, detect_faces
+from worker.video.thumbnails import write_session_frames
+
+
+def test_a_detected_face_is_unrecognisable_after_blurring() -> None:
+    img = face_image(1.0)
+    boxes = detect_faces(img)
+    assert len(boxes) >= 1
+    out, n = blur_faces(img)
+    assert n == len(boxes)
+    assert detect_faces(out) == []
+    x, y, w, h = boxes[0]
+    before = img[y : y + h, x : x + w].astype(float).std()
+    after = out[y : y + h, x : x + w].astype(float).std()
+    assert after < before / 3
+    assert np.array_equal(out[:10, :10], img[:10, :10]), "the rest of the frame is untouched"
+
+
+def test_playback_frames_of_a_video_have_no_detectable_face(tmp_path: Path) -> None:
+    video = tmp_path / "shopper.mp4"
+    writer = cv2.VideoWriter(str(video), cv2.VideoWriter.fourcc(*"mp4v"), 10, (320, 240))
+    for i in range(20):
+        writer.write(np.roll(face_image(0.8 + 0.02 * i), i * 2, axis=1))
+    writer.release()
+    stats = write_session_frames(video, tmp_path / "frames" / "s1", sample_fps=3.0)
+    index = json.loads((tmp_path / "frames" / "s1" / "index.json").read_text())
+    assert stats["frames"] == len(index) == 6
+    assert stats["faces_blurred"] >= 6
+    for entry in index:
+        jpg = cv2.imread(str(tmp_path / "frames" / "s1" / f"{entry['frame_index']:07d}.jpg"))
+        assert jpg is not None and jpg.shape == (240, 320, 3)
+        assert detect_faces(jpg) == [], entry
+    assert not (tmp_path / "frames" / "s1.tmp").exists()
