@@ -21,8 +21,8 @@ def test_a_detected_face_is_unrecognisable_after_blurring() -> None:
     assert n == len(boxes)
     assert detect_faces(out) == []
     x, y, w, h = boxes[0]
-    before = img[y : y + h, x : x + w].astype(float).std()
-    after = out[y : y + h, x : x + w].astype(float).std()
+    before = img[y : y + h, x : x + w].reshape(-1, 3).astype(float).std(axis=0).mean()
+    after = out[y : y + h, x : x + w].reshape(-1, 3).astype(float).std(axis=0).mean()
     assert after < before / 3
     assert np.array_equal(out[:10, :10], img[:10, :10]), "the rest of the frame is untouched"
 

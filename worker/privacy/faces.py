@@ -42,16 +42,42 @@ def detect_faces(bgr: np.ndarray) -> list[tuple[int, int, int, int]]:
     return boxes
 
 
+def _grow_and_merge(
+    boxes: list[tuple[int, int, int, int]], w: int, h: int
+) -> list[tuple[int, int, int, int]]:
+    """Grow each box a quarter on every side (hair and ears identify people too), merge overlaps."""
+    rects = [
+        [
+            max(0, x - bw // 4),
+            max(0, y - bh // 4),
+            min(w, x + bw + bw // 4),
+            min(h, y + bh + bh // 4),
+        ]
+        for x, y, bw, bh in boxes
+    ]
+    merged = True
+    while merged:
+        merged = False
+        for i in range(len(rects)):
+            for j in range(i + 1, len(rects)):
+                a, b = rects[i], rects[j]
+                if a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]:
+                    rects[i] = [min(a[0], b[0]), min(a[1], b[1]), max(a[2], b[2]), max(a[3], b[3])]
+                    del rects[j]
+                    merged = True
+                    break
+            if merged:
+                break
+    return [(r[0], r[1], r[2], r[3]) for r in rects]
+
+
 def blur_faces(bgr: np.ndarray) -> tuple[np.ndarray, int]:
     """A copy of the frame with every detected face obscured, and how many were found."""
     out = bgr.copy()
     boxes = detect_faces(bgr)
     h, w = out.shape[:2]
-    for x, y, bw, bh in boxes:
-        # Grow the box: detectors cut the face tight, hair and ears identify people too.
-        x0, y0 = max(0, x - bw // 4), max(0, y - bh // 4)
-        x1, y1 = min(w, x + bw + bw // 4), min(h, y + bh + bh // 4)
-        roi = out[y0:y1, x0:x1]
+    for x0, y0, x1, y1 in _grow_and_merge(boxes, w, h):
+        roi = bgr[y0:y1, x0:x1]
         if roi.size == 0:
             continue
         # Fill with the region's mean colour: a Gaussian blur keeps enough light/dark
