@@ -37,8 +37,9 @@ def pg_url() -> Iterator[str]:
     try:
         yield url
     finally:
-        from backend.db.session import engine_for
+        from backend.db.session import engine_for, session_factory
 
+        session_factory.cache_clear()
         engine_for.cache_clear()
         with admin.connect() as conn:
             conn.execute(

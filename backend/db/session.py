@@ -47,14 +47,21 @@ def engine_for(url: str) -> Engine:
     return make_engine(url)
 
 
-def session_factory(url: str) -> sessionmaker[Session]:
-    return sessionmaker(bind=engine_for(url), expire_on_commit=False)
+@lru_cache(maxsize=16)
+def session_factory(url: str, *, writes: bool = True) -> sessionmaker[Session]:
+    """Sessions for a URL. On SQLite a unit of work that writes starts with BEGIN IMMEDIATE:
+    a deferred transaction that reads and then writes fails at once ("database is locked")
+    when another writer committed in between, whereas IMMEDIATE waits for the lock."""
+    engine = engine_for(url)
+    if writes and engine.dialect.name == "sqlite":
+        engine = engine.execution_options(sqlite_begin="IMMEDIATE")
+    return sessionmaker(bind=engine, expire_on_commit=False)
 
 
 @contextmanager
-def session_scope(url: str) -> Iterator[Session]:
+def session_scope(url: str, *, writes: bool = True) -> Iterator[Session]:
     """A unit of work: commit on success, roll back on error."""
-    db = session_factory(url)()
+    db = session_factory(url, writes=writes)()
     try:
         yield db
         db.commit()
