@@ -28,3 +28,7 @@ class User(Base):
     is_active: Mapped[bool] = mapped_column(Boolean, default=True)
     created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
     last_login_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
+    # Bumped on logout and on password, role or activity changes: older browser sessions die.
+    session_version: Mapped[int] = mapped_column(Integer, default=0, server_default="0")
+    # Bumped on password, role or activity changes and on token revocation: older tokens die.
+    token_version: Mapped[int] = mapped_column(Integer, default=0, server_default="0")

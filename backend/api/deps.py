@@ -5,9 +5,10 @@ from __future__ import annotations
 from collections.abc import Iterator
 from typing import Annotated
 
-from fastapi import Depends, Request
+from fastapi import Depends, HTTPException, Request
 from sqlalchemy.orm import Session
 
+from backend.accounts.models import User
 from backend.analytics.db import AnalyticsDB
 from backend.core.settings import Settings, get_settings
 from backend.db.session import session_factory
@@ -16,7 +17,8 @@ from backend.db.session import session_factory
 def get_db(request: Request) -> Iterator[Session]:
     """A metadata DB session for one request; the request boundary commits."""
     settings: Settings = request.app.state.settings
-    db = session_factory(settings.sqlalchemy_url)()
+    writes = request.method not in ("GET", "HEAD", "OPTIONS")
+    db = session_factory(settings.sqlalchemy_url, writes=writes)()
     try:
         yield db
         db.commit()
@@ -36,8 +38,17 @@ def get_app_settings(request: Request) -> Settings:
     return request.app.state.settings  # type: ignore[no-any-return]
 
 
+def get_current_user(request: Request) -> User:
+    """The user backend.api.security.authorize signed in for this request."""
+    user = getattr(request.state, "user", None)
+    if user is None:
+        raise HTTPException(401, "sign in first", headers={"WWW-Authenticate": "Bearer"})
+    return user  # type: ignore[no-any-return]
+
+
 DbSession = Annotated[Session, Depends(get_db)]
+CurrentUser = Annotated[User, Depends(get_current_user)]
 Analytics = Annotated[AnalyticsDB, Depends(get_analytics)]
 SettingsDep = Annotated[Settings, Depends(get_app_settings)]
 
-__all__ = ["Analytics", "DbSession", "SettingsDep", "get_settings"]
+__all__ = ["Analytics", "CurrentUser", "DbSession", "SettingsDep", "get_settings"]

@@ -9,23 +9,28 @@ from collections.abc import AsyncIterator
 from contextlib import asynccontextmanager
 from pathlib import Path
 
-from fastapi import APIRouter, FastAPI
+from fastapi import APIRouter, Depends, FastAPI
 from fastapi.responses import FileResponse, HTMLResponse
 from fastapi.staticfiles import StaticFiles
 
 from backend.analytics.db import AnalyticsDB
+from backend.api.security import authorize
 from backend.core.settings import REPO_ROOT, Settings, get_settings
+from backend.scenes.service import SceneManager
 from backend.sessions.service import ingest_written_sessions
+from backend.videos.retention import sweep_raw_videos
 
 log = logging.getLogger("egocart.api")
 FRONTEND_DIST = REPO_ROOT / "frontend" / "dist"
 
 ROUTERS = [
     "backend.api.health",
+    "backend.accounts.endpoints",
     "backend.stores.endpoints",
     "backend.videos.endpoints",
     "backend.jobs.endpoints",
     "backend.sessions.endpoints",
+    "backend.scenes.endpoints",
     "backend.analytics.endpoints",
 ]
 
@@ -56,9 +61,11 @@ class IngestLoop:
         self._thread.join(timeout=10)
 
     def run_once(self) -> int:
-        return ingest_written_sessions(
+        n = ingest_written_sessions(
             self.settings.sqlalchemy_url, self.analytics, data_dir=self.settings.data_dir
         )
+        sweep_raw_videos(self.settings)
+        return n
 
     def _run(self) -> None:
         while not self._stop.is_set():
@@ -83,9 +90,11 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         loop = IngestLoop(settings, analytics)
         app.state.ingest = loop
         loop.start()
+        app.state.scenes = SceneManager(bind_host=settings.scene_bind_host)
         try:
             yield
         finally:
+            app.state.scenes.stop_all()
             loop.stop()
             analytics.close()
 
@@ -105,7 +114,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
             if exc.name != module:
                 raise
             continue
-        app.include_router(router)
+        # One policy table decides every API route (backend/api/security.py).
+        app.include_router(router, dependencies=[Depends(authorize)])
     _mount_frontend(app, FRONTEND_DIST)
     return app
 

@@ -52,7 +52,14 @@ class Settings(BaseSettings):
     keep_raw_videos_days: float = Field(0.0, ge=0, description="0: delete after success")
 
     secret_key: str = Field("dev-insecure-secret-change-me", min_length=16)
+    session_hours: float = Field(12.0, gt=0, description="Login session lifetime")
+    token_days: float = Field(90.0, gt=0, description="Default bearer token lifetime")
+    cookie_secure: bool | None = Field(
+        None, description="Secure cookies; None: when the request or public_url is https"
+    )
+    login_rate_per_minute: int = Field(5, ge=1, description="Login attempts per user and IP")
     ingest_poll_seconds: float = Field(1.0, gt=0)
+    scene_bind_host: str = Field("127.0.0.1", description="Where 3D viewers listen (0.0.0.0 in containers)")
 
     @field_validator("data_dir", mode="after")
     @classmethod

@@ -2,10 +2,11 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, HTTPException, Query
+from fastapi import APIRouter, HTTPException, Query, Request
 from sqlalchemy import select
 
 from backend.api.deps import DbSession
+from backend.api.security import owner_scope
 from backend.jobs import queue
 from backend.jobs.models import Job
 from backend.jobs.schemas import JobOut
@@ -15,6 +16,7 @@ router = APIRouter(prefix="/api/jobs", tags=["jobs"])
 
 @router.get("", response_model=list[JobOut])
 def list_jobs(
+    request: Request,
     db: DbSession,
     state: str | None = Query(None, max_length=16),
     store_id: str | None = Query(None, max_length=64),
@@ -26,6 +28,8 @@ def list_jobs(
         q = q.where(Job.state == state)
     if store_id:
         q = q.where(Job.store_id == store_id)
+    if (owner := owner_scope(request)) is not None:
+        q = q.where(Job.created_by == owner)
     return list(db.execute(q).scalars())
 
 

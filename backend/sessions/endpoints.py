@@ -2,20 +2,28 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, HTTPException, Query
-from fastapi.responses import StreamingResponse
+import json
+import re
+from pathlib import Path
 
-from backend.api.deps import Analytics, DbSession
+from fastapi import APIRouter, HTTPException, Query, Request
+from fastapi.responses import FileResponse, StreamingResponse
+from pydantic import BaseModel
+
+from backend.api.deps import Analytics, DbSession, SettingsDep
+from backend.api.security import owner_scope
 from backend.sessions import service
 from backend.sessions.models import CartSession, SessionStatus
 from backend.sessions.schemas import SessionOut, TrajectoryOut
 from backend.sessions.trajectory import trajectory_columns, trajectory_csv
 
 router = APIRouter(prefix="/api/sessions", tags=["sessions"])
+SESSION_ID = re.compile(r"[A-Za-z0-9_-]{1,64}")
 
 
 @router.get("", response_model=list[SessionOut])
 def list_sessions(
+    request: Request,
     db: DbSession,
     store_id: str | None = Query(None, max_length=64),
     status: str | None = Query(None, max_length=16),
@@ -25,7 +33,13 @@ def list_sessions(
 ) -> list[CartSession]:
     """Sessions newest first."""
     return service.list_sessions(
-        db, store_id=store_id, status=status, source=source, limit=limit, offset=offset
+        db,
+        store_id=store_id,
+        status=status,
+        source=source,
+        limit=limit,
+        offset=offset,
+        uploaded_by=owner_scope(request),
     )
 
 
@@ -73,3 +87,42 @@ def get_trajectory_csv(session_id: str, db: DbSession, analytics: Analytics) -> 
         media_type="text/csv; charset=utf-8",
         headers={"Content-Disposition": f'attachment; filename="{session_id}.csv"'},
     )
+
+
+class FrameOut(BaseModel):
+    frame_index: int
+    t: float
+    url: str
+
+
+def _frames_dir(settings: SettingsDep, session_id: str) -> Path:
+    if not SESSION_ID.fullmatch(session_id):
+        raise HTTPException(404, "no such session")
+    return settings.frames_dir / session_id
+
+
+@router.get("/{session_id}/frames", response_model=list[FrameOut])
+def list_frames(session_id: str, db: DbSession, settings: SettingsDep) -> list[FrameOut]:
+    """The session's playback frames (sampled, faces blurred), in time order."""
+    if db.get(CartSession, session_id) is None:
+        raise HTTPException(404, f"no session {session_id!r}")
+    index = _frames_dir(settings, session_id) / "index.json"
+    if not index.is_file():
+        return []
+    return [
+        FrameOut(
+            frame_index=f["frame_index"],
+            t=f["t"],
+            url=f"/api/sessions/{session_id}/frames/{f['frame_index']}.jpg",
+        )
+        for f in json.loads(index.read_text())
+    ]
+
+
+@router.get("/{session_id}/frames/{frame_index}.jpg", response_class=FileResponse)
+def get_frame(session_id: str, frame_index: int, settings: SettingsDep) -> FileResponse:
+    """One playback frame as JPEG (faces blurred)."""
+    path = _frames_dir(settings, session_id) / f"{frame_index:07d}.jpg"
+    if frame_index < 0 or not path.is_file():
+        raise HTTPException(404, "no such frame")
+    return FileResponse(path, media_type="image/jpeg", headers={"Cache-Control": "max-age=3600"})

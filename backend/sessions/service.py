@@ -24,6 +24,7 @@ def list_sessions(
     source: str | None = None,
     limit: int = 200,
     offset: int = 0,
+    uploaded_by: int | None = None,
 ) -> list[CartSession]:
     """Sessions newest first, optionally filtered."""
     q = select(CartSession).order_by(CartSession.start_ts.desc(), CartSession.id)
@@ -33,6 +34,12 @@ def list_sessions(
         q = q.where(CartSession.status == status)
     if source:
         q = q.where(CartSession.source == source)
+    if uploaded_by is not None:
+        from backend.videos.models import Video
+
+        q = q.where(
+            CartSession.video_id.in_(select(Video.id).where(Video.uploaded_by == uploaded_by))
+        )
     return list(db.execute(q.limit(limit).offset(offset)).scalars())
 
 

@@ -8,6 +8,7 @@ from fastapi import APIRouter, HTTPException, Query, Request, Response
 from sqlalchemy import select
 
 from backend.api.deps import DbSession, SettingsDep
+from backend.api.security import owner_scope
 from backend.jobs.schemas import JobOut
 from backend.videos import service
 from backend.videos.models import Video
@@ -98,6 +99,7 @@ async def upload_video(
 
 @router.get("", response_model=list[VideoOut])
 def list_videos(
+    request: Request,
     db: DbSession,
     store_id: str | None = Query(None, max_length=64),
     limit: int = Query(100, ge=1, le=1000),
@@ -106,6 +108,8 @@ def list_videos(
     q = select(Video).order_by(Video.uploaded_at.desc()).limit(limit)
     if store_id:
         q = q.where(Video.store_id == store_id)
+    if (owner := owner_scope(request)) is not None:
+        q = q.where(Video.uploaded_by == owner)
     return list(db.execute(q).scalars())
 
 
