@@ -61,8 +61,9 @@ def distance_to_polygon_edges(xs: np.ndarray, ys: np.ndarray, polygon: Poly) -> 
 
 def blocked(spec: StoreSpec, xs: np.ndarray, ys: np.ndarray, margin_m: float = 0.0) -> np.ndarray:
     """True where a point is inside an obstacle, within ``margin_m`` of one, or off the plan."""
-    xs = np.asarray(xs, dtype=np.float64)
-    ys = np.asarray(ys, dtype=np.float64)
+    shape = np.shape(xs)
+    xs = np.asarray(xs, dtype=np.float64).ravel()
+    ys = np.asarray(ys, dtype=np.float64).ravel()
     out = (xs < margin_m) | (ys < margin_m) | (xs > spec.width_m - margin_m)
     out |= ys > spec.height_m - margin_m
     for ob in spec.obstacles:
@@ -75,7 +76,7 @@ def blocked(spec: StoreSpec, xs: np.ndarray, ys: np.ndarray, margin_m: float = 0
                 d = distance_to_polygon_edges(xs[near], ys[near], ob.polygon)
                 idx = np.flatnonzero(near)
                 out[idx[d < margin_m]] = True
-    return out
+    return out.reshape(shape)
 
 
 def is_free(spec: StoreSpec, x: float, y: float, margin_m: float = 0.0) -> bool:

@@ -1,0 +1,41 @@
+"""`egocart demo-store`: generate the synthetic demo supermarket."""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import click
+from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
+
+from worker.sim.generate import PRESETS, generate
+
+
+@click.group(name="demo-store")
+def demo_store() -> None:
+    """Generate the synthetic demo supermarket (EgoCart-like layout, frames, sessions)."""
+
+
+@demo_store.command(name="generate")
+@click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), required=True)
+@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--preset", type=click.Choice(sorted(PRESETS)), default="demo", show_default=True)
+@click.option("--workers", type=int, default=None, help="Render processes (default: the preset's).")
+def generate_cmd(out: Path, seed: int, preset: str, workers: int | None) -> None:
+    """Write store.json, floor plan, zone map, EgoCart splits, test conditions and session videos."""
+    t0 = time.perf_counter()
+    with Progress(
+        TextColumn("[bold]rendering"),
+        BarColumn(),
+        MofNCompleteColumn(),
+        TimeRemainingColumn(),
+        transient=False,
+    ) as bar:
+        task = bar.add_task("frames", total=None)
+
+        def progress(done: int, total: int) -> None:
+            bar.update(task, completed=done, total=total)
+
+        man = generate(out, seed=seed, preset=preset, workers=workers, progress=progress)
+    counts = man["counts"]
+    click.echo(f"wrote {out} in {time.perf_counter() - t0:.1f} s: {counts}")
