@@ -1,0 +1,69 @@
+// Who is signed in, and what their role may do. A 404 from /api/auth/me means the
+// server runs without accounts: everything is shown and no login is asked for.
+import { useEffect, useState } from "preact/hooks";
+import { calls, type Role, type User } from "./api/calls";
+
+export type Auth =
+  | { state: "loading" }
+  | { state: "disabled" }
+  | { state: "anonymous"; message?: string }
+  | { state: "user"; user: User };
+
+let auth: Auth = { state: "loading" };
+const listeners = new Set<(a: Auth) => void>();
+
+function set(a: Auth) {
+  auth = a;
+  listeners.forEach((l) => l(a));
+}
+
+export async function refreshAuth(): Promise<void> {
+  const r = await calls.me();
+  if (r.state === "missing") set({ state: "disabled" });
+  else if (r.state === "ok") set({ state: "user", user: r.data });
+  else set({ state: "anonymous" });
+}
+
+export async function login(username: string, password: string): Promise<string | null> {
+  const r = await calls.login(username, password);
+  if (r.state === "ok") {
+    set({ state: "user", user: r.data.user });
+    return null;
+  }
+  if (r.state === "missing") {
+    set({ state: "disabled" });
+    return null;
+  }
+  if (r.state === "error") return r.message;
+  return "Signing in failed.";
+}
+
+export async function logout(): Promise<void> {
+  await calls.logout();
+  set({ state: "anonymous", message: "You are signed out." });
+}
+
+export function useAuth(): Auth {
+  const [a, setA] = useState(auth);
+  useEffect(() => {
+    listeners.add(setA);
+    setA(auth);
+    return () => void listeners.delete(setA);
+  }, []);
+  return a;
+}
+
+const CAN: Record<string, Role[]> = {
+  view: ["admin", "manager", "analyst"],
+  export: ["admin", "analyst"],
+  upload: ["admin", "uploader"],
+  setup: ["admin"],
+};
+
+export type Permission = "view" | "export" | "upload" | "setup";
+
+export function can(a: Auth, what: Permission): boolean {
+  if (a.state === "disabled") return true;
+  if (a.state !== "user") return false;
+  return CAN[what].includes(a.user.role);
+}

@@ -1,0 +1,68 @@
+// plotly.js is large: it is imported on first use so the first page load stays small.
+import { useEffect, useRef, useState } from "preact/hooks";
+import type { PlotlyFigure } from "../api/client";
+import { ErrorBox } from "./ui";
+
+type PlotlyModule = {
+  react(el: HTMLElement, data: object[], layout: object, config?: object): Promise<unknown>;
+  purge(el: HTMLElement): void;
+};
+let plotly: Promise<PlotlyModule> | null = null;
+
+export function loadPlotly(): Promise<PlotlyModule> {
+  plotly ??= import("plotly.js-dist-min").then((m) => (m.default ?? m) as unknown as PlotlyModule);
+  return plotly;
+}
+
+const BASE_LAYOUT = {
+  margin: { l: 48, r: 16, t: 16, b: 40 },
+  font: { family: "system-ui, sans-serif", size: 12, color: "#1f2933" },
+  paper_bgcolor: "rgba(0,0,0,0)",
+  plot_bgcolor: "rgba(0,0,0,0)",
+  autosize: true,
+};
+
+export function Plot(props: {
+  figure: PlotlyFigure;
+  label: string;
+  height?: number;
+  testId?: string;
+  /** a figure built by the server keeps its own margins and title */
+  server?: boolean;
+}) {
+  const ref = useRef<HTMLDivElement>(null);
+  const [error, setError] = useState<string | null>(null);
+  const [ready, setReady] = useState(false);
+  useEffect(() => {
+    let alive = true;
+    loadPlotly()
+      .then((P) => {
+        if (!alive || !ref.current) return;
+        const base = props.server ? { ...BASE_LAYOUT, margin: undefined } : BASE_LAYOUT;
+        const layout = { ...base, ...props.figure.layout, height: props.height ?? 320 };
+        delete (layout as { width?: number }).width;
+        return P.react(ref.current, props.figure.data, layout, {
+          responsive: true,
+          displaylogo: false,
+          modeBarButtonsToRemove: ["lasso2d", "select2d"],
+        }).then(() => alive && setReady(true));
+      })
+      .catch((e) => alive && setError(`The chart could not be drawn: ${e}`));
+    return () => {
+      alive = false;
+    };
+  }, [props.figure, props.height]);
+  useEffect(() => () => void (ref.current && plotly?.then((P) => ref.current && P.purge(ref.current))), []);
+  if (error) return <ErrorBox message={error} />;
+  return (
+    <div
+      class="plot"
+      ref={ref}
+      role="img"
+      aria-label={props.label}
+      data-testid={props.testId}
+      data-ready={ready ? "1" : "0"}
+      style={{ minHeight: `${props.height ?? 320}px` }}
+    />
+  );
+}

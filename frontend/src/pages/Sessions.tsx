@@ -1,0 +1,146 @@
+import { api, load, type Session } from "../api/client";
+import { navigate, useLocation } from "../router";
+import { useLoad, useStores } from "../stores";
+import { Empty, ErrorBox, Link, Loading, StatusBadge, fmtDate, fmtDuration, fmtNum } from "../components/ui";
+
+const PAGE = 50;
+const STATUSES = ["", "pending", "processing", "written", "ready", "failed"];
+const SOURCES = ["", "localized", "simulated", "ground_truth"];
+
+export function SessionsPage() {
+  const { query } = useLocation();
+  const stores = useStores();
+  const storeId = query.get("store_id") ?? "";
+  const status = query.get("status") ?? "";
+  const source = query.get("source") ?? "";
+  const offset = Number(query.get("offset") ?? 0) || 0;
+
+  const [sessions, retry] = useLoad(
+    () =>
+      load(() =>
+        api.GET("/api/sessions", {
+          params: {
+            query: {
+              store_id: storeId || undefined,
+              status: status || undefined,
+              source: source || undefined,
+              limit: PAGE + 1,
+              offset,
+            },
+          },
+        }),
+      ),
+    [storeId, status, source, offset],
+  );
+
+  function setParam(name: string, value: string) {
+    const q = new URLSearchParams(query);
+    if (value) q.set(name, value);
+    else q.delete(name);
+    if (name !== "offset") q.delete("offset");
+    navigate(`/sessions${q.toString() ? "?" + q : ""}`, true);
+  }
+
+  const storeName = (id: string) =>
+    stores.state === "ok" ? (stores.data.find((s) => s.id === id)?.name ?? id) : id;
+
+  return (
+    <div class="page">
+      <h1>Sessions</h1>
+      <form class="filters" onSubmit={(e) => e.preventDefault()} aria-label="Session filters">
+        <label>
+          Store
+          <select value={storeId} onChange={(e) => setParam("store_id", e.currentTarget.value)}>
+            <option value="">All stores</option>
+            {stores.state === "ok" &&
+              stores.data.map((s) => (
+                <option key={s.id} value={s.id}>
+                  {s.name}
+                </option>
+              ))}
+          </select>
+        </label>
+        <label>
+          Status
+          <select value={status} onChange={(e) => setParam("status", e.currentTarget.value)}>
+            {STATUSES.map((s) => (
+              <option key={s} value={s}>
+                {s || "Any status"}
+              </option>
+            ))}
+          </select>
+        </label>
+        <label>
+          Source
+          <select value={source} onChange={(e) => setParam("source", e.currentTarget.value)}>
+            {SOURCES.map((s) => (
+              <option key={s} value={s}>
+                {s ? s.replace("_", " ") : "Any source"}
+              </option>
+            ))}
+          </select>
+        </label>
+      </form>
+      {sessions.state === "loading" && <Loading what="sessions" />}
+      {sessions.state === "error" && <ErrorBox message={sessions.message} retry={retry} />}
+      {sessions.state === "missing" && <Empty>This server does not list sessions.</Empty>}
+      {sessions.state === "ok" && sessions.data.length === 0 && (
+        <Empty>
+          No sessions match. <Link href="/upload">Upload a cart video</Link> to create one.
+        </Empty>
+      )}
+      {sessions.state === "ok" && sessions.data.length > 0 && (
+        <>
+          <div class="table-wrap">
+            <table data-testid="sessions-table">
+              <thead>
+                <tr>
+                  <th scope="col">Session</th>
+                  <th scope="col">Status</th>
+                  <th scope="col">Store</th>
+                  <th scope="col">Started</th>
+                  <th scope="col" class="num">Duration</th>
+                  <th scope="col" class="num">Distance</th>
+                  <th scope="col">Source</th>
+                </tr>
+              </thead>
+              <tbody>
+                {sessions.data.slice(0, PAGE).map((s: Session) => (
+                  <tr key={s.id}>
+                    <td>
+                      <Link href={`/sessions/${encodeURIComponent(s.id)}`}>{s.id}</Link>
+                    </td>
+                    <td>
+                      <StatusBadge status={s.status} />
+                      {s.status === "failed" && s.error && <div class="error-text small">{s.error}</div>}
+                    </td>
+                    <td>{storeName(s.store_id)}</td>
+                    <td>{fmtDate(s.start_ts)}</td>
+                    <td class="num">{fmtDuration(s.duration_s)}</td>
+                    <td class="num">{fmtNum(s.distance_m, 0, " m")}</td>
+                    <td>{s.source.replace("_", " ")}</td>
+                  </tr>
+                ))}
+              </tbody>
+            </table>
+          </div>
+          <nav class="pager" aria-label="Pages">
+            <button type="button" disabled={offset === 0} onClick={() => setParam("offset", String(Math.max(0, offset - PAGE)))}>
+              ← Newer
+            </button>
+            <span class="muted">
+              {offset + 1}–{offset + Math.min(PAGE, sessions.data.length)}
+            </span>
+            <button
+              type="button"
+              disabled={sessions.data.length <= PAGE}
+              onClick={() => setParam("offset", String(offset + PAGE))}
+            >
+              Older →
+            </button>
+          </nav>
+        </>
+      )}
+    </div>
+  );
+}
