@@ -1,20 +1,6 @@
 """The DuckDB owner: only the API process opens analytics.duckdb (ARCHITECTURE decision 2).
 
-Definitions every metric shares (the pandas reference in `reference.py` follows them too):
-
-- A point's duration is the time until the session's next point, capped at
-  `MAX_POINT_GAP_S` so a gap in the video does not count as dwell; the last point lasts 0 s.
-  Time weights therefore come from `t` differences, never from counting points, so 3 fps
-  and 10 fps sessions weigh the same.
-- A *run* is a maximal sequence of consecutive points in one zone; its duration is the sum
-  of its points' durations. Runs are stored once at ingest (`zone_runs`); the visit threshold
-  is applied at query time (see `dwell.py`).
-- A point is *still* when the speed of its smoothed position (mean over +-`SMOOTH_HALF_WINDOW_S`)
-  towards the next point is below `STOP_SPEED_MPS`; a *still run* is a maximal sequence of
-  still points (`still_runs`), a stop when it lasts long enough (query parameter).
-- Heatmap cells at the sizes in `CELL_SIZES_M` are counted once at ingest per session and
-  UTC hour (`cells`): seconds, points and entries (points whose previous point was in another cell).
-- Hours of day and weekdays are UTC; a run belongs to the hour it starts in.
+The definitions every metric shares are in `definitions.py`.
 """
 
 from __future__ import annotations
@@ -26,10 +12,16 @@ from pathlib import Path
 
 import duckdb
 
-MAX_POINT_GAP_S = 2.0
-SMOOTH_HALF_WINDOW_S = 1.5
-STOP_SPEED_MPS = 0.3
-CELL_SIZES_M = (0.5, 1.0, 2.0)
+from backend.analytics.definitions import (
+    CELL_SIZES_M,
+    MAX_POINT_GAP_S,
+    SPEED_BIN_S,
+    STOP_SPEED_MPS,
+)
+from backend.analytics.ingest import derive_points
+from backend.trajectories.schema import COLUMNS
+
+__all__ = ["CELL_SIZES_M", "MAX_POINT_GAP_S", "SPEED_BIN_S", "STOP_SPEED_MPS", "AnalyticsDB"]
 
 POINTS_DDL = """
 CREATE TABLE IF NOT EXISTS points (
@@ -124,75 +116,15 @@ DERIVED_DDL = (
 )
 
 
-def _cell_cols(prefix: str = "") -> str:
-    return ", ".join(
-        f"CAST(floor(CAST({prefix}x AS DOUBLE) / {s!r}) AS INTEGER) AS ix{k},"
-        f" CAST(floor(CAST({prefix}y AS DOUBLE) / {s!r}) AS INTEGER) AS iy{k}"
-        for k, s in enumerate(CELL_SIZES_M)
-    )
-
-
-_H = repr(SMOOTH_HALF_WINDOW_S)
-_SMOOTH = f"PARTITION BY session_id ORDER BY t RANGE BETWEEN {_H} PRECEDING AND {_H} FOLLOWING"
-_ENTER = ", ".join(
-    f"CAST(coalesce(lag(ix{k}) OVER s <> ix{k} OR lag(iy{k}) OVER s <> iy{k}, true) AS INTEGER)"
-    f" AS enter{k}"
-    for k in range(len(CELL_SIZES_M))
-)
-
-# One pass per window level; every level shares PARTITION BY session ORDER BY t, frame_index.
-STAGE_SQL = f"""
-CREATE TEMP TABLE _stage AS
-WITH raw AS (
-    SELECT session_id, store_id, frame_index, t, ts, x, y, u, v, heading_deg, zone_id,
-           zone_confidence, position_sigma_m, source,
-           date_trunc('hour', timezone('UTC', ts)) AS hour_ts, {_cell_cols()}
-    FROM read_parquet($files)
-    WHERE list_contains($sessions, session_id)
-),
-w1 AS (
-    SELECT *,
-        least(coalesce(lead(t) OVER s - t, 0.0), {MAX_POINT_GAP_S!r}) AS dur_s,
-        lead(t) OVER s AS next_t,
-        avg(CAST(x AS DOUBLE)) OVER ({_SMOOTH}) AS sx,
-        avg(CAST(y AS DOUBLE)) OVER ({_SMOOTH}) AS sy,
-        CAST(coalesce(lag(zone_id) OVER s <> zone_id, true) AS INTEGER) AS zone_change,
-        {_ENTER}
-    FROM raw
-    WINDOW s AS (PARTITION BY session_id ORDER BY t, frame_index)
-),
-w2 AS (
-    SELECT *,
-        sqrt(power(lead(sx) OVER s - sx, 2) + power(lead(sy) OVER s - sy, 2))
-            / nullif(next_t - t, 0.0) AS fwd_speed
-    FROM w1
-    WINDOW s AS (PARTITION BY session_id ORDER BY t, frame_index)
-),
-w3 AS (
-    SELECT *, coalesce(fwd_speed, lag(fwd_speed) OVER s) AS speed_mps
-    FROM w2
-    WINDOW s AS (PARTITION BY session_id ORDER BY t, frame_index)
-),
-w4 AS (
-    SELECT *, coalesce(speed_mps < {STOP_SPEED_MPS!r}, false) AS still FROM w3
-),
-w5 AS (
-    SELECT *, CAST(coalesce(lag(still) OVER s <> still, true) AS INTEGER) AS still_change
-    FROM w4
-    WINDOW s AS (PARTITION BY session_id ORDER BY t, frame_index)
-)
-SELECT * EXCLUDE (next_t, sx, sy, fwd_speed),
-    sum(zone_change) OVER s AS zone_run,
-    sum(still_change) OVER s AS still_run
-FROM w5
-WINDOW s AS (PARTITION BY session_id ORDER BY t, frame_index ROWS UNBOUNDED PRECEDING)
+READ_SQL = f"""
+SELECT {", ".join(COLUMNS)} FROM read_parquet($files) WHERE list_contains($sessions, session_id)
 """
 
 DERIVE_SQL = (
     """
     INSERT INTO points SELECT session_id, store_id, frame_index, t, ts, x, y, u, v, heading_deg,
         zone_id, zone_confidence, position_sigma_m, source, dur_s, speed_mps, hour_ts
-    FROM _stage ORDER BY session_id, t, frame_index
+    FROM _stage
     """,
     """
     INSERT INTO ingested_sessions (session_id, store_id, source, start_ts, end_ts, duration_s,
@@ -273,8 +205,9 @@ class AnalyticsDB:
             cur.execute("BEGIN TRANSACTION")
             try:
                 self._delete(cur, sessions)
-                cur.execute("DROP TABLE IF EXISTS _stage")
-                cur.execute(STAGE_SQL, {"files": files, "sessions": sessions})
+                raw = cur.sql(READ_SQL, params={"files": files, "sessions": sessions})
+                stage = derive_points(raw.to_arrow_table())
+                cur.register("_stage", stage)
                 counts = dict(
                     cur.execute("SELECT session_id, count(*) FROM _stage GROUP BY ALL").fetchall()
                 )
@@ -286,7 +219,7 @@ class AnalyticsDB:
                 for hook in self.ingest_hooks:
                     for sid in sessions:
                         hook(cur, sid)
-                cur.execute("DROP TABLE _stage")
+                cur.unregister("_stage")
                 cur.execute("COMMIT")
             except BaseException:
                 cur.execute("ROLLBACK")

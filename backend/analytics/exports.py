@@ -41,11 +41,11 @@ def _zones_table(geometry: StoreGeometry) -> pa.Table:
 
 
 def _query_batches(
-    db: AnalyticsDB, sql: str, params: list[object], geometry: StoreGeometry
+    db: AnalyticsDB, sql: str, params: list[object], geometry: StoreGeometry, batch_rows: int
 ) -> Iterator[pa.RecordBatch]:
     with db.cursor() as cur:
         cur.register("zones_v", _zones_table(geometry))
-        reader: pa.RecordBatchReader = cur.sql(sql, params=params).to_arrow_reader(BATCH_ROWS)
+        reader: pa.RecordBatchReader = cur.sql(sql, params=params).to_arrow_reader(batch_rows)
         yield from reader
 
 
@@ -60,6 +60,7 @@ def dataset_batches(
     metric: Metric = "occupancy",
     unique_sessions: bool = False,
     normalize: Normalize = "seconds",
+    batch_rows: int = BATCH_ROWS,
 ) -> Iterator[pa.RecordBatch]:
     """The rows of one dataset as Arrow batches (trajectories stream straight from DuckDB)."""
     if dataset == "trajectories":
@@ -71,7 +72,7 @@ def dataset_batches(
         FROM (SELECT * FROM points {where}) p LEFT JOIN zones_v z USING (zone_id)
         ORDER BY p.session_id, p.t, p.frame_index
         """
-        yield from _query_batches(db, sql, params, geometry)
+        yield from _query_batches(db, sql, params, geometry, batch_rows)
     elif dataset == "visits":
         where, params = filters.where("start_ts")
         sql = (
@@ -85,7 +86,7 @@ def dataset_batches(
         ORDER BY s.session_id, s.stay_index
         """
         )
-        yield from _query_batches(db, sql, [*params, min_visit_s], geometry)
+        yield from _query_batches(db, sql, [*params, min_visit_s], geometry, batch_rows)
     elif dataset == "dwell":
         d = dwell(db, filters, geometry, min_visit_s=min_visit_s)
         rows = [r.model_dump() for r in d.zones]

@@ -20,7 +20,7 @@ SOURCE_LABELS = {
 
 def source_label(filters: AnalyticsFilters) -> str:
     """Which data sources a figure shows, so simulated data is never mistaken for real."""
-    sources = filters.sources or list(SOURCE_LABELS)
+    sources: list[str] = list(filters.sources or SOURCE_LABELS)
     return "data: " + ", ".join(SOURCE_LABELS[s] for s in sources)
 
 

@@ -10,12 +10,12 @@ from __future__ import annotations
 import numpy as np
 import pandas as pd
 
-from backend.analytics.db import MAX_POINT_GAP_S, SMOOTH_HALF_WINDOW_S, STOP_SPEED_MPS
+from backend.analytics.definitions import MAX_POINT_GAP_S, SPEED_BIN_S, STOP_SPEED_MPS
 from backend.analytics.filters import AnalyticsFilters
 
 
 def prepare(points: pd.DataFrame) -> pd.DataFrame:
-    """Sorted points with each point's duration, smoothed speed, still flag and UTC hour."""
+    """Sorted points with each point's duration, binned speed, still flag and UTC hour."""
     df = points.sort_values(["session_id", "t", "frame_index"], kind="stable").reset_index(
         drop=True
     )
@@ -27,32 +27,25 @@ def prepare(points: pd.DataFrame) -> pd.DataFrame:
     ts = pd.to_datetime(df["ts"], utc=True).dt.tz_convert(None)
     df["ts_utc"] = ts
     df["hour_ts"] = ts.dt.floor("h")
-    t = df["t"].to_numpy()
-    x = df["x"].to_numpy().astype(np.float64)
-    y = df["y"].to_numpy().astype(np.float64)
-    sx = np.empty(len(df))
-    sy = np.empty(len(df))
-    # Mean position over the points within +-H seconds of each point, per session.
-    codes = g.ngroup().to_numpy()
-    bounds = np.flatnonzero(np.diff(codes)) + 1
-    starts = np.concatenate([[0], bounds])
-    ends = np.concatenate([bounds, [len(df)]])
-    for a, b in zip(starts, ends, strict=True):
-        ts_ = t[a:b]
-        lo = np.searchsorted(ts_, ts_ - SMOOTH_HALF_WINDOW_S, side="left")
-        hi = np.searchsorted(ts_, ts_ + SMOOTH_HALF_WINDOW_S, side="right")
-        cx = np.concatenate([[0.0], np.cumsum(x[a:b])])
-        cy = np.concatenate([[0.0], np.cumsum(y[a:b])])
-        sx[a:b] = (cx[hi] - cx[lo]) / (hi - lo)
-        sy[a:b] = (cy[hi] - cy[lo]) / (hi - lo)
-    df["_sx"], df["_sy"] = sx, sy
-    g = df.groupby("session_id", sort=False)
-    dt = next_t - df["t"]
-    dist = np.hypot(g["_sx"].shift(-1) - df["_sx"], g["_sy"].shift(-1) - df["_sy"])
-    fwd = pd.Series(dist, index=df.index) / dt.where(dt != 0)
-    df["speed_mps"] = fwd.fillna(fwd.groupby(df["session_id"]).shift(1))
+    # Speed per time bin: mean position and time of each bin, centred difference of neighbours.
+    df["_bin"] = np.floor(df["t"] / SPEED_BIN_S).astype(np.int64)
+    bins = (
+        df.assign(_x=df["x"].astype(np.float64), _y=df["y"].astype(np.float64))
+        .groupby(["session_id", "_bin"], sort=True)
+        .agg(mx=("_x", "mean"), my=("_y", "mean"), mt=("t", "mean"))
+        .reset_index()
+    )
+    gb = bins.groupby("session_id", sort=False)
+    prev = gb[["mx", "my", "mt"]].shift(1)
+    nxt = gb[["mx", "my", "mt"]].shift(-1)
+    # One-sided at the ends of a session: a missing neighbour is the bin itself.
+    prev = prev.fillna(bins[["mx", "my", "mt"]])
+    nxt = nxt.fillna(bins[["mx", "my", "mt"]])
+    dt = nxt["mt"] - prev["mt"]
+    bins["speed_mps"] = np.hypot(nxt["mx"] - prev["mx"], nxt["my"] - prev["my"]) / dt.where(dt != 0)
+    df = df.merge(bins[["session_id", "_bin", "speed_mps"]], on=["session_id", "_bin"], how="left")
     df["still"] = (df["speed_mps"] < STOP_SPEED_MPS).fillna(False).astype(bool)
-    return df.drop(columns=["_sx", "_sy"])
+    return df.drop(columns=["_bin"])
 
 
 def session_mask(df: pd.DataFrame, f: AnalyticsFilters) -> pd.Series:
@@ -79,26 +72,24 @@ def time_mask(ts: pd.Series, f: AnalyticsFilters) -> pd.Series:
 
 
 def runs(df: pd.DataFrame, key: str = "zone_id") -> pd.DataFrame:
-    """Maximal runs of equal `key` per session: zone, start time, duration."""
-    g = df.groupby("session_id", sort=False)
-    change = (g[key].shift(1) != df[key]) | g.cumcount().eq(0)
-    rid = change.astype(np.int64).groupby(df["session_id"]).cumsum()
-    out = (
-        df.assign(_run=rid)
-        .groupby(["session_id", "_run"], sort=True)
+    """Maximal runs of equal `key` per session (df sorted by session, then time)."""
+    sid = df["session_id"].to_numpy()
+    val = df[key].to_numpy()
+    new = np.ones(len(df), dtype=bool)
+    new[1:] = (sid[1:] != sid[:-1]) | (val[1:] != val[:-1])
+    rid = np.cumsum(new)
+    return (
+        df.groupby(rid, sort=True)
         .agg(
-            store_id=("store_id", "first"),
-            source=("source", "first"),
+            session_id=("session_id", "first"),
             zone_id=("zone_id", "first"),
             value=(key, "first"),
             start_ts=("ts_utc", "first"),
             duration_s=("dur_s", "sum"),
-            x=("x", "mean"),
-            y=("y", "mean"),
         )
+        .rename_axis("_run")
         .reset_index()
     )
-    return out
 
 
 def stays(df: pd.DataFrame, f: AnalyticsFilters, min_visit_s: float) -> pd.DataFrame:

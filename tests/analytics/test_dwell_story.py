@@ -100,8 +100,12 @@ def test_a_cart_standing_in_a_zone_makes_a_stop_there(
 ) -> None:
     f = F.model_copy(update={"session_ids": ["cam3fps"]})
     s = {z.zone_id: z for z in stops(shop, f, geometry, min_stop_s=3.0).zones}
-    # Smoothing over +-1.5 s makes the jumps between legs look like motion for about 1.5 s.
     assert s[0].stops == 2 and s[5].stops == 1 and s[6].stops == 1
     assert s[1].stops == 0
-    assert 80.0 - 7.0 <= s[0].stop_s <= 80.0
-    assert 30.0 - 3.5 <= s[5].stop_s <= 30.0
+    # Speed is measured on 2 s bins from the neighbour bins, so the bin on each side of a jump
+    # between legs moves: produce keeps 58 + 16 s of its 60 + 20, dairy 26 of 30, and the
+    # checkout 7.67 of its 9.67 s (only its first bin touches a jump).
+    assert s[0].stop_s == pytest.approx(58.0 + 16.0)
+    assert s[5].stop_s == pytest.approx(26.0)
+    assert s[6].stop_s == pytest.approx(8.0 - 1 / 3)
+    assert s[5].still_share == pytest.approx(26.0 / (30.0 - 0.0))

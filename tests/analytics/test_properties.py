@@ -24,7 +24,7 @@ from backend.analytics import reference as ref
 from backend.analytics.db import AnalyticsDB
 from backend.analytics.dwell import dwell
 from backend.analytics.filters import AnalyticsFilters
-from backend.analytics.heatmap import heatmap, heatmap_cells
+from backend.analytics.heatmap import Metric, heatmap, heatmap_cells
 from backend.analytics.occupancy import occupancy
 from backend.analytics.schemas import StoreGeometry
 from backend.analytics.stops import stops
@@ -181,7 +181,9 @@ def test_transitions_match_pandas(spec: dict) -> None:
     st.sampled_from(["occupancy", "visits"]),
     st.booleans(),
 )
-def test_heatmap_cells_match_pandas(spec: dict, cell_m: float, metric: str, unique: bool) -> None:
+def test_heatmap_cells_match_pandas(
+    spec: dict, cell_m: float, metric: Metric, unique: bool
+) -> None:
     with tempfile.TemporaryDirectory() as tmp:
         w = build(spec, Path(tmp))
         got = {
@@ -211,7 +213,7 @@ def test_heatmap_cells_match_pandas(spec: dict, cell_m: float, metric: str, uniq
             w.geometry,
             cell_m=cell_m,
             metric=metric,
-            normalize="percent",  # type: ignore[arg-type]
+            normalize="percent",
         )
         inside = sum(v for (ix, iy), v in want.items() if 0 <= ix < grid.nx and 0 <= iy < grid.ny)
         assert (grid.total == 0) if inside == 0 else math.isclose(grid.total, 100.0)

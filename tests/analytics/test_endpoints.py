@@ -1,0 +1,170 @@
+"""The dashboard's requests: typed JSON, plotly figures over the floor plan, streamed exports."""
+
+from __future__ import annotations
+
+import csv
+import io
+from collections.abc import Iterator
+from datetime import timedelta
+from pathlib import Path
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+from fastapi import FastAPI, HTTPException
+from fastapi.testclient import TestClient
+
+from backend.analytics.db import AnalyticsDB
+from backend.analytics.endpoints import get_store_spec_for, router
+from backend.analytics.schemas import StoreGeometry
+from backend.stores.spec import ImageRef
+from tests.analytics.conftest import MONDAY, STORE, ingest_tables, session_table, zone_centre
+
+
+@pytest.fixture
+def client(db: AnalyticsDB, tmp_path: Path) -> Iterator[TestClient]:
+    spec = STORE.spec().model_copy(
+        update={
+            "floorplan": ImageRef(
+                file="floorplan.png",
+                width_px=600,
+                height_px=400,
+                pixel_to_metre=[[0.05, 0, 0], [0, -0.05, 20]],
+            )
+        }
+    )
+    geo = StoreGeometry.from_spec(spec)
+    ingest_tables(
+        db,
+        [
+            session_table("mon", [(*zone_centre(0), 60.0), (*zone_centre(5), 30.0)]),
+            session_table(
+                "tue",
+                [(*zone_centre(0), 20.0), (*zone_centre(6), 40.0)],
+                start=MONDAY + timedelta(days=1),
+                source="simulated",
+            ),
+        ],
+        tmp_path,
+    )
+    app = FastAPI()
+    app.include_router(router)
+    app.state.analytics = db
+
+    def store(store_id: str) -> StoreGeometry:
+        if store_id != STORE.slug:
+            raise HTTPException(404, f"no store {store_id!r}")
+        return geo
+
+    app.dependency_overrides[get_store_spec_for] = store
+    with TestClient(app) as c:
+        yield c
+
+
+Q = {"store_id": STORE.slug}
+
+
+def test_dwell_and_transitions_answer_as_typed_json(client: TestClient) -> None:
+    r = client.get("/api/analytics/dwell", params=Q)
+    assert r.status_code == 200
+    zones = {z["zone_id"]: z for z in r.json()["zones"]}
+    assert zones[0]["visits"] == 2 and zones[0]["total_s"] == pytest.approx(80.0)
+    r = client.get("/api/analytics/dwell", params={**Q, "sources": "simulated"})
+    assert {z["zone_id"] for z in r.json()["zones"] if z["visits"]} == {0, 6}
+    tr = client.get("/api/analytics/transitions", params=Q).json()
+    assert {(t["from_zone"], t["to_zone"]) for t in tr["transitions"]} == {(0, 5), (0, 6)}
+    assert client.get("/api/analytics/dwell", params={"store_id": "nowhere"}).status_code == 404
+    bad = client.get("/api/analytics/dwell", params={**Q, "hours": 25})
+    assert bad.status_code == 422
+
+
+def test_heatmap_grid_and_figure_over_the_floor_plan(client: TestClient) -> None:
+    grid = client.get("/api/analytics/heatmap", params={**Q, "cell_m": 2}).json()
+    assert (grid["nx"], grid["ny"]) == (15, 10) and grid["extent"] == [0, 30, 0, 20]
+    assert sum(map(sum, grid["values"])) == pytest.approx(150.0 - 2 / 3)
+    fig = client.get(
+        "/api/analytics/heatmap", params={**Q, "format": "figure", "normalize": "percent"}
+    ).json()
+    image = fig["layout"]["images"][0]
+    assert image["source"] == "/api/stores/synthetic/floorplan.png"
+    assert (image["x"], image["y"], image["sizex"], image["sizey"]) == (0, 20, 30, 20)
+    outlines = [t for t in fig["data"] if t["type"] == "scatter"]
+    assert len(outlines) == len(STORE.spec().zones)
+    assert "simulated" in fig["layout"]["title"]["text"]
+
+
+def test_transition_figures_occupancy_stops_and_compare(client: TestClient) -> None:
+    m = client.get("/api/analytics/transitions/figure", params=Q).json()
+    assert m["data"][0]["type"] == "heatmap"
+    s = client.get("/api/analytics/transitions/figure", params={**Q, "kind": "sankey"}).json()
+    assert s["data"][0]["type"] == "sankey" and sum(s["data"][0]["link"]["value"]) == 2
+    occ = client.get("/api/analytics/occupancy", params=Q).json()
+    assert [d["sessions"] for d in occ["by_weekday"]][:2] == [1, 1]
+    st = client.get("/api/analytics/stops", params=Q).json()
+    assert {z["zone_id"] for z in st["zones"] if z["stops"]} == {0, 5, 6}
+    day = MONDAY.date()
+    cmp = client.get(
+        "/api/analytics/compare",
+        params={
+            **Q,
+            "a_from": day,
+            "a_to": day,
+            "b_from": day + timedelta(1),
+            "b_to": day + timedelta(1),
+        },
+    ).json()
+    z5 = next(z for z in cmp["zones"] if z["zone_id"] == 5)
+    assert z5["total_s_diff"] == pytest.approx(-(30.0 - 1 / 3)) and z5["visits_diff"] == -1
+    assert (cmp["a"]["sessions"], cmp["b"]["sessions"]) == (1, 1)
+
+
+def test_exports_stream_csv_and_parquet(client: TestClient) -> None:
+    r = client.get("/api/analytics/export/visits.csv", params=Q)
+    assert r.status_code == 200 and r.headers["content-type"].startswith("text/csv")
+    assert "attachment" in r.headers["content-disposition"]
+    rows = list(csv.DictReader(io.StringIO(r.text)))
+    assert [(x["session_id"], x["zone_id"]) for x in rows] == [
+        ("mon", "0"),
+        ("mon", "5"),
+        ("tue", "0"),
+        ("tue", "6"),
+    ]
+    assert rows[2]["source"] == "simulated"
+    r = client.get("/api/analytics/export/trajectories.parquet", params={**Q, "session_ids": "tue"})
+    table = pq.read_table(pa.BufferReader(r.content))
+    assert table.num_rows == 180 and set(table.column("session_id").to_pylist()) == {"tue"}
+    assert client.get("/api/analytics/export/secrets.csv", params=Q).status_code == 422
+
+
+def test_the_schema_is_typed_for_the_generated_client(client: TestClient) -> None:
+    schema = client.get("/openapi.json").json()
+    dwell = schema["paths"]["/api/analytics/dwell"]["get"]
+    ref = dwell["responses"]["200"]["content"]["application/json"]["schema"]["$ref"]
+    assert ref.endswith("/DwellResult")
+    assert "DwellRow" in schema["components"]["schemas"]
+    names = {p["name"] for p in dwell["parameters"]}
+    assert {"store_id", "date_from", "date_to", "hours", "weekdays", "sources"} <= names
+
+
+def test_the_real_app_finds_the_store_in_the_metadata_db(settings, tmp_path: Path) -> None:  # type: ignore[no-untyped-def]
+    """Wired as the product runs: store registered through the stores service, real lifespan."""
+    from backend.api.main import create_app
+    from backend.db.session import session_factory
+    from backend.stores.service import upsert_store
+    from tests.support.auth import login_admin
+
+    with session_factory(settings.sqlalchemy_url)() as s:
+        upsert_store(s, spec=STORE.spec(), stores_root=settings.stores_dir, source_dir=None)
+        s.commit()
+    app = create_app(settings)
+    with TestClient(app) as c:
+        login_admin(c, settings)
+        ingest_tables(
+            app.state.analytics,
+            [session_table("mon", [(*zone_centre(3), 45.0), (*zone_centre(7), 30.0)])],
+            tmp_path / "p",
+        )
+        r = c.get("/api/analytics/dwell", params=Q)
+        assert r.status_code == 200, r.text
+        assert {z["zone_id"]: z["visits"] for z in r.json()["zones"] if z["visits"]} == {3: 1, 7: 1}
+        assert c.get("/api/analytics/dwell", params={"store_id": "gone"}).status_code == 404

@@ -1,0 +1,130 @@
+"""Analysts download what the views show: CSV that a spreadsheet cannot turn into formulas."""
+
+from __future__ import annotations
+
+import csv
+import io
+from datetime import datetime
+from pathlib import Path
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+import pytest
+
+from backend.analytics.db import AnalyticsDB
+from backend.analytics.dwell import dwell
+from backend.analytics.exports import (
+    csv_stream,
+    dataset_batches,
+    escape_cell,
+    parquet_stream,
+)
+from backend.analytics.filters import AnalyticsFilters
+from backend.analytics.schemas import StoreGeometry, ZoneInfo
+from backend.analytics.synthetic import synthetic_points, write_sessions
+from tests.analytics.conftest import STORE, ingest_tables, session_table, zone_centre
+
+F = AnalyticsFilters(store_id=STORE.slug)
+
+
+def read_csv(chunks: list[bytes]) -> list[list[str]]:
+    return list(csv.reader(io.StringIO(b"".join(chunks).decode("utf-8"))))
+
+
+@pytest.mark.parametrize(
+    ("value", "cell"),
+    [
+        ('=HYPERLINK("http://x")', '\'=HYPERLINK("http://x")'),
+        ("+1+1", "'+1+1"),
+        ("-2+3", "'-2+3"),
+        ("@SUM(A1)", "'@SUM(A1)"),
+        ("\tcmd", "'\tcmd"),
+        ("Frutta e verdura", "Frutta e verdura"),
+        ("Café ☕", "Café ☕"),
+        (-1.5, "-1.5"),
+        (3, "3"),
+        (None, ""),
+        (True, "true"),
+    ],
+)
+def test_cells_starting_like_formulas_are_quoted_numbers_are_not(value: object, cell: str) -> None:
+    assert escape_cell(value) == cell
+
+
+def test_dwell_csv_has_a_header_escaped_zone_names_and_the_views_numbers(
+    db: AnalyticsDB, tmp_path: Path, geometry: StoreGeometry
+) -> None:
+    zones = [z.model_copy() for z in geometry.zones]
+    zones[0] = zones[0].model_copy(update={"name": "=cmd|' /C calc'!A0"})
+    geo = geometry.model_copy(update={"zones": zones})
+    ingest_tables(db, [session_table("s1", [(*zone_centre(0), 60.0)])], tmp_path)
+    rows = read_csv(list(csv_stream(dataset_batches(db, "dwell", F, geo))))
+    header, body = rows[0], rows[1:]
+    assert header[:3] == ["zone_id", "zone_name", "department"]
+    first = dict(zip(header, body[0], strict=True))
+    assert first["zone_name"] == "'=cmd|' /C calc'!A0"
+    view = dwell(db, F, geo).zones[0]
+    assert float(first["total_s"]) == view.total_s and int(first["visits"]) == view.visits
+    assert len(body) == len(geometry.zones)
+
+
+def test_trajectories_stream_in_chunks_with_iso_timestamps(
+    db: AnalyticsDB, tmp_path: Path, geometry: StoreGeometry
+) -> None:
+    table = synthetic_points(8, duration_s=3600, fps=3.0, seed=1, sources=("simulated",))
+    db.ingest_sessions(write_sessions(table, tmp_path / "p"))
+    f = F.model_copy(update={"session_ids": ["s00001", "s00004", "s00007"]})
+    chunks = list(csv_stream(dataset_batches(db, "trajectories", f, geometry, batch_rows=4096)))
+    assert len(chunks) >= 3 * 3 * 3600 // 4096  # streamed batch by batch, never all at once
+    rows = read_csv(chunks)
+    header, body = rows[0], rows[1:]
+    assert len(body) == 3 * 3 * 3600
+    col = {name: i for i, name in enumerate(header)}
+    assert {r[col["session_id"]] for r in body} == {"s00001", "s00004", "s00007"}
+    assert {r[col["source"]] for r in body} == {"simulated"}
+    ts = datetime.fromisoformat(body[0][col["ts"]])
+    assert ts.utcoffset() is not None and ts.utcoffset().total_seconds() == 0  # type: ignore[union-attr]
+    assert body[0][col["zone_name"]].startswith("Zone ")
+
+
+def test_parquet_exports_round_trip(
+    db: AnalyticsDB, tmp_path: Path, geometry: StoreGeometry
+) -> None:
+    ingest_tables(
+        db,
+        [session_table("s1", [(*zone_centre(0), 30.0), (*zone_centre(5), 30.0)])],
+        tmp_path,
+    )
+    for dataset, n_rows in (("trajectories", 180), ("visits", 2), ("transitions", 1)):
+        data = b"".join(parquet_stream(dataset_batches(db, dataset, F, geometry)))  # type: ignore[arg-type]
+        table = pq.read_table(pa.BufferReader(data))
+        assert table.num_rows == n_rows, dataset
+    grid = pq.read_table(
+        pa.BufferReader(b"".join(parquet_stream(dataset_batches(db, "heatmap", F, geometry))))
+    )
+    assert grid.num_rows == 30 * 20 and grid.column("value").to_pylist().count(0.0) == 600 - 2
+    tr = pq.read_table(
+        pa.BufferReader(b"".join(parquet_stream(dataset_batches(db, "transitions", F, geometry))))
+    ).to_pylist()
+    assert tr == [
+        {
+            "from_zone": 0,
+            "from_name": "Zone 0",
+            "to_zone": 5,
+            "to_name": "Zone 5",
+            "count": 1,
+            "probability": 1.0,
+        }
+    ]
+
+
+def test_unknown_zone_ids_still_export(db: AnalyticsDB, tmp_path: Path) -> None:
+    geo = StoreGeometry(
+        store_id=STORE.slug,
+        width_m=30,
+        height_m=20,
+        zones=[ZoneInfo(id=0, name="Only", department="d", color="#000000")],
+    )
+    ingest_tables(db, [session_table("s1", [(*zone_centre(5), 30.0)])], tmp_path)
+    rows = read_csv(list(csv_stream(dataset_batches(db, "dwell", F, geo))))
+    assert [r[0] for r in rows[1:]] == ["0", "5"] and rows[2][1] == "zone 5"
