@@ -8,6 +8,7 @@ does, ingests them, then times every analytics view warm in DuckDB and the panda
 from __future__ import annotations
 
 import math
+import os
 import tempfile
 import time
 from collections.abc import Callable
@@ -72,6 +73,7 @@ def bench_analytics(
 ) -> None:
     """Ingest N points, then p50/p95 per endpoint in DuckDB and the speed-up over pandas."""
     console = Console()
+    console.print(f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f} at start")
     with tempfile.TemporaryDirectory(dir=workdir) as tmp:
         _run(console, Path(tmp), points, session_s, fps, noise_m, repeats, pandas_repeats, batch)
 
@@ -118,17 +120,17 @@ def _run(
     db = AnalyticsDB(tmp / "analytics.duckdb")
     with Progress(console=console, transient=True) as progress:
         task = progress.add_task("ingesting", total=len(items))
-        t0 = time.perf_counter()
+        t0, c0 = time.perf_counter(), time.process_time()
         for k in range(0, len(items), batch):
             db.ingest_sessions(items[k : k + batch])
             progress.advance(task, len(items[k : k + batch]))
-        ingest_s = time.perf_counter() - t0
+        ingest_s, ingest_cpu = time.perf_counter() - t0, time.process_time() - c0
     one = _times(lambda: db.ingest_session(*items[0]), 3)
     pps = n_points / ingest_s
     console.print(
-        f"ingest: {ingest_s:.1f} s, {pps:,.0f} points/s (goal {GOAL_INGEST_PPS:,}:"
-        f" {'met' if pps >= GOAL_INGEST_PPS else 'missed'}); one-session replace p50"
-        f" {_pct(one, 50):.0f} ms"
+        f"ingest: {ingest_s:.1f} s wall, {pps:,.0f} points/s (goal {GOAL_INGEST_PPS:,}:"
+        f" {'met' if pps >= GOAL_INGEST_PPS else 'missed'}); {ingest_cpu:.1f} CPU-s over all"
+        f" threads; one-session replace p50 {_pct(one, 50):.0f} ms"
     )
 
     with console.status("pandas: loading and preparing the points"):
@@ -138,7 +140,7 @@ def _run(
         df = ref.prepare(pa.concat_tables(tables).to_pandas())
         prep_s = time.perf_counter() - t0
     del tables
-    console.print(f"pandas prepare (durations, smoothed speed; once, not counted): {prep_s:.1f} s")
+    console.print(f"pandas prepare (durations, binned speed; once, not counted): {prep_s:.1f} s")
 
     f_all = AnalyticsFilters(store_id=store.slug)
     f_cut = AnalyticsFilters(
@@ -219,6 +221,7 @@ def _run(
         f"DuckDB and pandas agree on dwell and transitions: {'yes' if agree else 'NO'};"
         f" goals: p95 <= {GOAL_P95_MS:g} ms warm, >= {GOAL_SPEEDUP:g}x pandas"
     )
+    console.print(f"load average {os.getloadavg()[0]:.1f} at the end")
     db.close()
     if not agree:
         raise click.ClickException("DuckDB and pandas disagree")

@@ -19,6 +19,8 @@ from backend.analytics.definitions import (
     STOP_SPEED_MPS,
 )
 from backend.analytics.ingest import derive_points
+from backend.analytics.visits import INGEST_SQL as STAYS_INGEST_SQL
+from backend.analytics.visits import STAYS_DDL
 from backend.trajectories.schema import COLUMNS
 
 __all__ = ["CELL_SIZES_M", "MAX_POINT_GAP_S", "SPEED_BIN_S", "STOP_SPEED_MPS", "AnalyticsDB"]
@@ -59,6 +61,7 @@ CREATE TABLE IF NOT EXISTS ingested_sessions (
 """
 
 DERIVED_DDL = (
+    STAYS_DDL,
     """
     CREATE TABLE IF NOT EXISTS zone_runs (
         session_id VARCHAR NOT NULL,
@@ -139,6 +142,7 @@ DERIVE_SQL = (
         min(t), max(t) + arg_max(dur_s, t), timezone('UTC', min(ts)), sum(dur_s), count(*)
     FROM _stage GROUP BY session_id, zone_run
     """,
+    STAYS_INGEST_SQL,
     """
     INSERT INTO still_runs
     SELECT session_id, any_value(store_id), any_value(source), still_run, arg_min(zone_id, t),
@@ -246,6 +250,7 @@ class AnalyticsDB:
         "points",
         "ingested_sessions",
         "zone_runs",
+        "stays",
         "still_runs",
         "cells",
         "session_hours",

@@ -1,43 +1,13 @@
-"""Dwell per zone: total time, share, visits, mean/median visit, reach, over DuckDB `zone_runs`.
-
-A visit (a "stay") is built at query time from the runs stored at ingest: runs shorter than
-`min_visit_s` are pass-throughs and drop out, then consecutive runs left in the same zone merge
-into one stay whose duration is the sum of theirs (the dropped pass-through time counts for no
-zone). Runs with a negative zone id (outside every zone) never count.
-"""
+"""Dwell per zone: total time, share, visits, mean/median visit, reach (visits: `visits.py`)."""
 
 from __future__ import annotations
 
 from backend.analytics.db import AnalyticsDB
 from backend.analytics.filters import AnalyticsFilters
 from backend.analytics.schemas import DwellResult, DwellRow, StoreGeometry
+from backend.analytics.visits import visits_cte
 
 DEFAULT_MIN_VISIT_S = 5.0
-
-
-def stays_cte(where: str) -> str:
-    """`WITH ... stays AS (...)`: one row per stay; params: the WHERE's, then min_visit_s."""
-    return f"""
-    WITH kept AS (
-        SELECT session_id, run_index, zone_id, start_t, end_t, start_ts, duration_s
-        FROM zone_runs {where} AND zone_id >= 0 AND duration_s >= ?
-    ),
-    marked AS (
-        SELECT *, CAST(coalesce(lag(zone_id) OVER w <> zone_id, true) AS INTEGER) AS new_stay
-        FROM kept WINDOW w AS (PARTITION BY session_id ORDER BY run_index)
-    ),
-    numbered AS (
-        SELECT *, sum(new_stay) OVER (PARTITION BY session_id ORDER BY run_index
-            ROWS UNBOUNDED PRECEDING) AS stay_index
-        FROM marked
-    ),
-    stays AS (
-        SELECT session_id, stay_index, any_value(zone_id) AS zone_id, min(start_t) AS start_t,
-            max(end_t) AS end_t, min(start_ts) AS start_ts, sum(duration_s) AS duration_s,
-            count(*) AS n_runs
-        FROM numbered GROUP BY session_id, stay_index
-    )
-    """
 
 
 def active_sessions(db: AnalyticsDB, filters: AnalyticsFilters) -> int:
@@ -58,17 +28,17 @@ def dwell(
     min_visit_s: float = DEFAULT_MIN_VISIT_S,
 ) -> DwellResult:
     """Dwell per zone of the store, every zone listed (zeros where nobody stayed)."""
-    where, params = filters.where("start_ts")
+    cte, params = visits_cte(filters, min_visit_s)
     sql = (
-        stays_cte(where)
+        cte
         + """
     SELECT zone_id, sum(duration_s), count(*), avg(duration_s), median(duration_s),
         count(DISTINCT session_id)
-    FROM stays GROUP BY zone_id
+    FROM v GROUP BY zone_id
     """
     )
     with db.cursor() as cur:
-        rows = {int(r[0]): r for r in cur.execute(sql, [*params, min_visit_s]).fetchall()}
+        rows = {int(r[0]): r for r in cur.execute(sql, params).fetchall()}
     n_sessions = active_sessions(db, filters)
     total = float(sum(r[1] for r in rows.values()))
     zone_ids = [z.id for z in geometry.zones] + sorted(set(rows) - {z.id for z in geometry.zones})

@@ -17,11 +17,12 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from backend.analytics.db import AnalyticsDB
-from backend.analytics.dwell import DEFAULT_MIN_VISIT_S, dwell, stays_cte
+from backend.analytics.dwell import DEFAULT_MIN_VISIT_S, dwell
 from backend.analytics.filters import AnalyticsFilters
 from backend.analytics.heatmap import Metric, Normalize, heatmap
 from backend.analytics.schemas import StoreGeometry
 from backend.analytics.transitions import transitions
+from backend.analytics.visits import visits_cte
 
 Dataset = Literal["trajectories", "visits", "dwell", "transitions", "heatmap"]
 DATASETS: tuple[str, ...] = ("trajectories", "visits", "dwell", "transitions", "heatmap")
@@ -74,19 +75,18 @@ def dataset_batches(
         """
         yield from _query_batches(db, sql, params, geometry, batch_rows)
     elif dataset == "visits":
-        where, params = filters.where("start_ts")
+        cte, params = visits_cte(filters, min_visit_s)
         sql = (
-            stays_cte(where)
+            cte
             + """
-        SELECT s.session_id, r.source, s.stay_index AS visit_index, s.zone_id, z.zone_name,
-            z.department, timezone('UTC', s.start_ts) AS start_ts, s.start_t, s.end_t,
-            s.duration_s, s.n_runs
-        FROM stays s LEFT JOIN zones_v z USING (zone_id)
-        LEFT JOIN ingested_sessions r USING (session_id)
-        ORDER BY s.session_id, s.stay_index
+        SELECT v.session_id, v.source, v.stay_index AS visit_index, v.zone_id, z.zone_name,
+            z.department, v.prev_zone, timezone('UTC', v.start_ts) AS start_ts, v.start_t,
+            v.end_t, v.duration_s, v.n_runs
+        FROM v LEFT JOIN zones_v z USING (zone_id)
+        ORDER BY v.session_id, v.stay_index
         """
         )
-        yield from _query_batches(db, sql, [*params, min_visit_s], geometry, batch_rows)
+        yield from _query_batches(db, sql, params, geometry, batch_rows)
     elif dataset == "dwell":
         d = dwell(db, filters, geometry, min_visit_s=min_visit_s)
         rows = [r.model_dump() for r in d.zones]

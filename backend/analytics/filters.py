@@ -39,11 +39,14 @@ class AnalyticsFilters(BaseModel):
         """The same filters over another date range (period comparison)."""
         return self.model_copy(update={"date_from": date_from, "date_to": date_to})
 
-    def where(self, ts_col: str = "start_ts", alias: str = "") -> tuple[str, list[object]]:
+    def where(
+        self, ts_col: str = "start_ts", alias: str = "", *, time: bool = True
+    ) -> tuple[str, list[object]]:
         """`WHERE ...` over a table with store_id, source, session_id and a UTC TIMESTAMP column.
 
         Only the placeholders are formatted into the SQL; every value is a bound parameter.
         `ts_col` and `alias` are code constants of the calling module, never user input.
+        With `time=False` only the store, source and session filters apply.
         """
         p = f"{alias}." if alias else ""
         ts = f"{p}{ts_col}"
@@ -55,6 +58,8 @@ class AnalyticsFilters(BaseModel):
         if self.session_ids:
             clauses.append(f"list_contains(?, {p}session_id)")
             params.append(list(self.session_ids))
+        if not time:
+            return "WHERE " + " AND ".join(clauses), params
         if self.date_from is not None:
             clauses.append(f"{ts} >= ?")
             params.append(_utc_naive(self.date_from))

@@ -93,17 +93,27 @@ def runs(df: pd.DataFrame, key: str = "zone_id") -> pd.DataFrame:
 
 
 def stays(df: pd.DataFrame, f: AnalyticsFilters, min_visit_s: float) -> pd.DataFrame:
-    """Runs at least `min_visit_s` long inside the filter, neighbours in one zone merged."""
+    """Visits: runs of at least `min_visit_s`, neighbours in one zone merged, whole sessions,
+    then kept when they start inside the filter; with the previous visit's zone and last flag."""
     r = runs(df[session_mask(df, f)])
-    r = r[time_mask(r["start_ts"], f) & (r["zone_id"] >= 0) & (r["duration_s"] >= min_visit_s)]
+    r = r[(r["zone_id"] >= 0) & (r["duration_s"] >= min_visit_s)]
     r = r.sort_values(["session_id", "_run"])
     new = r.groupby("session_id")["zone_id"].shift(1) != r["zone_id"]
     r = r.assign(_stay=new.astype(np.int64).groupby(r["session_id"]).cumsum())
-    return (
+    s = (
         r.groupby(["session_id", "_stay"], sort=True)
-        .agg(zone_id=("zone_id", "first"), duration_s=("duration_s", "sum"))
+        .agg(
+            zone_id=("zone_id", "first"),
+            duration_s=("duration_s", "sum"),
+            start_ts=("start_ts", "first"),
+        )
         .reset_index()
     )
+    g = s.groupby("session_id")["zone_id"]
+    s["prev_zone"] = g.shift(1)
+    s["is_first"] = s.groupby("session_id").cumcount() == 0
+    s["is_last"] = g.shift(-1).isna()
+    return s[time_mask(s["start_ts"], f)]
 
 
 def active_sessions(df: pd.DataFrame, f: AnalyticsFilters) -> int:
@@ -132,12 +142,11 @@ def transitions(
 ) -> tuple[dict[tuple[int, int], int], dict[int, int], dict[int, int]]:
     """(moves {(from, to): count}, entry zone counts, exit zone counts)."""
     s = stays(df, f, min_visit_s)
-    prev = s.groupby("session_id")["zone_id"].shift(1)
-    pairs = pd.DataFrame({"a": prev, "b": s["zone_id"]}).dropna()
-    counted = pairs.groupby(["a", "b"]).size().reset_index(name="n")
+    pairs = s.dropna(subset=["prev_zone"])
+    counted = pairs.groupby(["prev_zone", "zone_id"]).size().reset_index(name="n")
     moves = {(int(a), int(b)): int(c) for a, b, c in counted.itertuples(index=False)}
-    first = s.groupby("session_id")["zone_id"].first().value_counts()
-    last = s.groupby("session_id")["zone_id"].last().value_counts()
+    first = s.loc[s["is_first"], "zone_id"].value_counts()
+    last = s.loc[s["is_last"], "zone_id"].value_counts()
     return (
         moves,
         {int(k): int(v) for k, v in zip(first.index, first.to_numpy(), strict=True)},

@@ -1,15 +1,18 @@
-"""Zone-to-zone transitions (first order) between stays, entry and exit zones.
+"""Zone-to-zone transitions (first order) between visits, entry and exit zones.
 
-Stays are those of `dwell.py` (pass-throughs under the threshold dropped, neighbours in the
-same zone merged), so a transition never goes from a zone to itself.
+Visits are those of `visits.py` (pass-throughs under the threshold dropped, neighbours in the
+same zone merged), so a transition never goes from a zone to itself. A transition belongs to
+the time of the visit it leads into; a session's entry zone is its first visit, its exit zone
+its last, each counted when that visit is inside the filters.
 """
 
 from __future__ import annotations
 
 from backend.analytics.db import AnalyticsDB
-from backend.analytics.dwell import DEFAULT_MIN_VISIT_S, stays_cte
+from backend.analytics.dwell import DEFAULT_MIN_VISIT_S
 from backend.analytics.filters import AnalyticsFilters
 from backend.analytics.schemas import StoreGeometry, TransitionRow, TransitionsResult, ZoneCount
+from backend.analytics.visits import visits_cte
 
 
 def transitions(
@@ -20,27 +23,20 @@ def transitions(
     min_visit_s: float = DEFAULT_MIN_VISIT_S,
 ) -> TransitionsResult:
     """Counts and row probabilities of moves between zones, plus entry and exit zones."""
-    where, params = filters.where("start_ts")
+    cte, params = visits_cte(filters, min_visit_s)
     sql = (
-        stays_cte(where)
-        + """,
-    ordered AS (
-        SELECT session_id, zone_id,
-            lag(zone_id) OVER w AS prev_zone,
-            row_number() OVER w AS k,
-            count(*) OVER (PARTITION BY session_id) AS n
-        FROM stays WINDOW w AS (PARTITION BY session_id ORDER BY stay_index)
-    )
-    SELECT 'move' AS kind, prev_zone, zone_id, count(*) FROM ordered
+        cte
+        + """
+    SELECT 'move' AS kind, prev_zone, zone_id, count(*) FROM v
         WHERE prev_zone IS NOT NULL GROUP BY prev_zone, zone_id
     UNION ALL
-    SELECT 'entry', NULL, zone_id, count(*) FROM ordered WHERE k = 1 GROUP BY zone_id
+    SELECT 'entry', NULL, zone_id, count(*) FROM v WHERE stay_index = 1 GROUP BY zone_id
     UNION ALL
-    SELECT 'exit', NULL, zone_id, count(*) FROM ordered WHERE k = n GROUP BY zone_id
+    SELECT 'exit', NULL, zone_id, count(*) FROM v WHERE is_last GROUP BY zone_id
     """
     )
     with db.cursor() as cur:
-        rows = cur.execute(sql, [*params, min_visit_s]).fetchall()
+        rows = cur.execute(sql, params).fetchall()
     moves = {(int(a), int(b)): int(c) for kind, a, b, c in rows if kind == "move"}
     entries = {int(b): int(c) for kind, _a, b, c in rows if kind == "entry"}
     exits = {int(b): int(c) for kind, _a, b, c in rows if kind == "exit"}
@@ -77,5 +73,5 @@ def transitions(
         transitions=flat,
         entries=zone_counts(entries),
         exits=zone_counts(exits),
-        sessions=sum(entries.values()),
+        sessions=sum(entries.values()),  # sessions whose first visit is in the filters
     )

@@ -83,7 +83,7 @@ def worlds(draw: st.DrawFn) -> dict:
             sources=maybe(st.sampled_from([["localized"], ["simulated"]])),
             session_ids=maybe(st.lists(st.sampled_from(ids), min_size=1, unique=True)),
         ),
-        "min_visit_s": draw(st.sampled_from([0.0, 1.0, 5.0, 20.0])),
+        "min_visit_s": draw(st.sampled_from([0.0, 1.0, 5.0, 10.0, 20.0, 30.0])),
     }
 
 
