@@ -26,7 +26,7 @@ def run(ctx: JobContext) -> None:
     settings = ctx.settings
     url = settings.sqlalchemy_url
     ctx.progress(1, "probe", force=True)
-    with session_scope(url) as db:
+    with session_scope(url, writes=False) as db:
         video = db.get(Video, ctx.job.video_id) if ctx.job.video_id else None
         if video is None:
             raise JobFailed("the job's video no longer exists")
@@ -37,13 +37,19 @@ def run(ctx: JobContext) -> None:
             )
         store_id = video.store_id
         sid = ctx.job.session_id or localized_session_id(video.sha256)
-        try:
-            info = probe(
-                path, max_pixels=settings.max_video_pixels, max_seconds=settings.max_video_seconds
-            )
-        except VideoRejected as exc:
-            _fail_session(url, sid, str(exc))
-            raise JobFailed(str(exc)) from exc
+    # Probe outside any transaction: decoding an untrusted file must not hold SQLite's write
+    # lock, and _fail_session's own unit of work would wait on it until "database is locked".
+    try:
+        info = probe(
+            path, max_pixels=settings.max_video_pixels, max_seconds=settings.max_video_seconds
+        )
+    except VideoRejected as exc:
+        _fail_session(url, sid, str(exc))
+        raise JobFailed(str(exc)) from exc
+    with session_scope(url) as db:
+        video = db.get(Video, ctx.job.video_id)
+        if video is None:
+            raise JobFailed("the job's video no longer exists")
         video.container, video.codec = info.container, info.codec
         video.fps, video.frame_count = info.fps, info.frame_count
         video.width, video.height, video.duration_s = info.width, info.height, info.duration_s

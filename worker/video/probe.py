@@ -52,6 +52,33 @@ def _fourcc(cap: cv2.VideoCapture) -> str:
     return "".join(chr((code >> (8 * i)) & 0xFF) for i in range(4)).strip("\x00")
 
 
+def _has_video_track(path: Path, container: str, window: int = 4 * 1024 * 1024) -> bool | None:
+    """Whether the container's headers declare a video track; None when they cannot tell."""
+    size = path.stat().st_size
+    with open(path, "rb") as fh:
+        head = fh.read(window)
+        fh.seek(max(0, size - window))
+        tail = fh.read(window) if size > window else b""
+    if container == "avi":
+        streams = [head[i + 8 : i + 12] for i in _find_all(head, b"strh")]
+        return (b"vids" in streams) if streams else None
+    if container in ("mp4", "mov"):
+        blob = head + tail
+        if b"moov" not in blob:
+            return None  # the index is missing (truncated), so nothing is declared
+        handlers = [blob[i + 12 : i + 16] for i in _find_all(blob, b"hdlr")]
+        return (b"vide" in handlers) if handlers else None
+    return None
+
+
+def _find_all(data: bytes, tag: bytes) -> list[int]:
+    out, i = [], data.find(tag)
+    while i >= 0:
+        out.append(i)
+        i = data.find(tag, i + 1)
+    return out
+
+
 def probe(
     path: Path, *, max_pixels: int = 3840 * 2160, max_seconds: float = 4 * 3600.0
 ) -> VideoInfo:
@@ -65,6 +92,8 @@ def probe(
     cap = cv2.VideoCapture(str(path), cv2.CAP_FFMPEG)
     try:
         if not cap.isOpened():
+            if _has_video_track(path, container) is False:
+                raise VideoRejected("the file has no video stream")
             raise VideoRejected("the video could not be opened (damaged or truncated file?)")
         codec_tag = _fourcc(cap)
         width = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH))

@@ -1,0 +1,220 @@
+"""Hostile files through the real API and the real worker: each fails in words, nothing else breaks.
+
+Files the API can judge by their first bytes are refused at upload; the others become jobs that
+a real `egocart worker` process fails with its own message, while a good video uploaded alongside
+gets as far as it can without a localization model, and a bystander session stays as it was.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import subprocess
+import sys
+import time
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pytest
+from fastapi.testclient import TestClient
+from sqlalchemy import func, select
+
+from backend.core.settings import Settings
+from backend.db.session import session_scope
+from backend.jobs.models import Job
+from backend.sessions.models import CartSession, SessionStatus
+from backend.trajectories.schema import POINT_SCHEMA, write_parquet_atomic
+from backend.videos.models import Video
+from tests.accounts.helpers import STORE_ID, admin_bearer, api, bearer
+from tests.conftest import settings_env
+from tests.security import hostile
+
+# Refused at upload: (status, words in the message).
+AT_UPLOAD = {
+    "empty": (422, "the file is empty"),
+    "text": (415, "text file"),
+    "zip_bomb": (415, "ZIP archive"),
+}
+# Accepted (the first bytes look like a video), then failed by the worker's probe.
+IN_WORKER = {
+    "truncated": "could not be opened (damaged or truncated file?)",
+    "no_video_stream": "the file has no video stream",
+    "absurd_resolution": "resolution 16000x16000 is larger than the limit",
+    "ten_hours": "the video claims 10.0 h, longer than the limit of 4.0 h",
+    "unsupported_codec": "unsupported video codec 'ffv1'",
+}
+NO_MODEL = "no localization model for this store"
+# Harmless once probed: they reach the same point as a good video.
+# A one-frame video is a (very short) session, not an error: it is decoded like any other.
+# A claimed 10-hour mvhd is ignored: the sample table says 10 frames, and only those are read.
+LIKE_GOOD = {"one_frame": "(1 sampled frames)", "ten_hours_mp4": "(3 sampled frames)"}
+
+
+def _bystander(settings: Settings) -> tuple[str, str]:
+    """A ground-truth session already in the store; returns (id, sha256 of its file)."""
+    sid, n = "gt-bystander", 30
+    t = np.arange(n) / 3.0
+    start = datetime(2026, 3, 2, 9, 0, tzinfo=UTC)
+    table = pa.table(
+        {
+            "session_id": [sid] * n,
+            "store_id": [STORE_ID] * n,
+            "frame_index": np.arange(n, dtype=np.int32),
+            "t": t,
+            "ts": pa.array([start.timestamp() * 1e6 + s * 1e6 for s in t], pa.int64()).cast(
+                pa.timestamp("us", tz="UTC")
+            ),
+            "x": np.linspace(1, 9, n, dtype=np.float32),
+            "y": np.full(n, 4, np.float32),
+            "u": np.ones(n, np.float32),
+            "v": np.zeros(n, np.float32),
+            "heading_deg": np.zeros(n, np.float32),
+            "zone_id": (np.linspace(1, 9, n) >= 5).astype(np.int16),
+            "zone_confidence": np.ones(n, np.float32),
+            "position_sigma_m": np.zeros(n, np.float32),
+            "source": ["ground_truth"] * n,
+        }
+    ).cast(POINT_SCHEMA)
+    path = write_parquet_atomic(table, settings.trajectories_dir / f"{sid}.parquet")
+    with session_scope(settings.sqlalchemy_url) as db:
+        db.add(
+            CartSession(
+                id=sid,
+                store_id=STORE_ID,
+                source="ground_truth",
+                status=SessionStatus.written.value,
+                start_ts=start,
+                duration_s=float(t[-1]),
+                frames=n,
+                trajectory_path=str(path.relative_to(settings.data_dir)),
+            )
+        )
+    return sid, hashlib.sha256(path.read_bytes()).hexdigest()
+
+
+def _upload(client: TestClient, path: Path, headers: dict[str, str]) -> Any:
+    with open(path, "rb") as fh:
+        return client.post(
+            "/api/videos",
+            files={"file": (path.name, fh, "video/mp4")},
+            data={"store_id": STORE_ID},
+            headers=headers,
+        )
+
+
+def _wait_ready(client: TestClient, sid: str, headers: dict[str, str]) -> dict[str, Any]:
+    deadline = time.monotonic() + 30
+    while True:
+        s = client.get(f"/api/sessions/{sid}", headers=headers).json()
+        if s["status"] == "ready" or time.monotonic() > deadline:
+            return s  # type: ignore[no-any-return]
+        time.sleep(0.1)
+
+
+@pytest.mark.timeout(600)
+def test_hostile_uploads_fail_clearly_and_harm_nothing(
+    settings: Settings, users: dict[str, int], hostile_dir: Path
+) -> None:
+    files = {name: make(hostile_dir) for name, make in hostile.CORPUS.items()}
+    files["good"] = hostile.good(hostile_dir)
+    assert set(files) == {*AT_UPLOAD, *IN_WORKER, *LIKE_GOOD, "good"}
+    bystander, bystander_sha = _bystander(settings)
+
+    with api(settings) as client:
+        admin = admin_bearer(client)
+        up = bearer(client, admin, "uploader")
+        before = _wait_ready(client, bystander, admin)
+        assert before["status"] == "ready"
+        points_before = client.get(f"/api/sessions/{bystander}/trajectory", headers=admin).json()
+
+        jobs: dict[str, int] = {}
+        sessions: dict[str, str] = {}
+        for name, path in files.items():
+            r = _upload(client, path, up)
+            if name in AT_UPLOAD:
+                status, words = AT_UPLOAD[name]
+                assert r.status_code == status, (name, r.text)
+                assert words in r.json()["detail"], (name, r.text)
+                continue
+            assert r.status_code == 201, (name, r.text)
+            jobs[name] = r.json()["job"]["id"]
+            sessions[name] = r.json()["session_id"]
+        # Refused uploads leave no temp file and no row behind.
+        assert list(settings.uploads_tmp_dir.iterdir()) == []
+        with session_scope(settings.sqlalchemy_url) as db:
+            assert db.execute(select(func.count()).select_from(Video)).scalar_one() == len(jobs)
+
+        worker = subprocess.run(
+            [sys.executable, "-m", "backend.cli", "worker", "--exit-when-idle"],
+            env=settings_env(settings),
+            capture_output=True,
+            text=True,
+            timeout=540,
+        )
+        assert worker.returncode == 0, worker.stderr[-3000:]
+
+        outcomes = {
+            name: client.get(f"/api/jobs/{jid}", headers=up).json() for name, jid in jobs.items()
+        }
+        for name, words in IN_WORKER.items():
+            job = outcomes[name]
+            assert job["state"] == "failed", (name, job)
+            assert words in job["error"], (name, job["error"])
+            assert NO_MODEL not in job["error"], name
+        for name in ("good", *LIKE_GOOD):
+            job = outcomes[name]
+            assert job["state"] == "failed" and NO_MODEL in job["error"], (name, job)
+            assert "decoded fine" in job["error"], (name, job["error"])
+        for name, words in LIKE_GOOD.items():
+            assert words in outcomes[name]["error"], (name, outcomes[name]["error"])
+        for name, sid in sessions.items():
+            s = client.get(f"/api/sessions/{sid}", headers=up).json()
+            assert s["status"] == "failed" and s["error"] == outcomes[name]["error"], name
+
+        # Every failure was final on the first try: no crash, no retry loop.
+        with session_scope(settings.sqlalchemy_url) as db:
+            attempts = dict(db.execute(select(Job.id, Job.attempts)).all())
+        assert all(attempts[j] == 1 for j in jobs.values()), attempts
+
+        # The bystander is untouched: row, file and analytics points.
+        after = client.get(f"/api/sessions/{bystander}", headers=admin).json()
+        assert after == before
+        assert (
+            client.get(f"/api/sessions/{bystander}/trajectory", headers=admin).json()
+            == points_before
+        )
+        gt = settings.trajectories_dir / f"{bystander}.parquet"
+        assert hashlib.sha256(gt.read_bytes()).hexdigest() == bystander_sha
+        # Only the bystander's trajectory exists; nothing half-written; no temp file left.
+        assert sorted(p.name for p in settings.trajectories_dir.rglob("*") if p.is_file()) == [
+            f"{bystander}.parquet"
+        ]
+        assert list(settings.uploads_tmp_dir.iterdir()) == []
+        # Stored videos: generated names (sha256), outside the web root, exactly the accepted ones.
+        with session_scope(settings.sqlalchemy_url) as db:
+            stored = {v.storage_path for v in db.execute(select(Video)).scalars()}
+        on_disk = {str(p.relative_to(settings.data_dir)) for p in settings.videos_dir.iterdir()}
+        assert on_disk == stored and len(stored) == len(jobs)
+        for rel in stored:
+            p = settings.data_dir / rel
+            assert p.stem == hashlib.sha256(p.read_bytes()).hexdigest()
+        from backend.api.main import FRONTEND_DIST
+
+        assert FRONTEND_DIST.resolve() not in settings.videos_dir.resolve().parents
+        assert client.get("/api/health").json()["status"] == "ok"
+
+
+def test_upload_size_limit_is_configurable(
+    settings: Settings, users: dict[str, int], tmp_path: Path
+) -> None:
+    small = settings.model_copy(update={"upload_max_bytes": 4096})
+    big = hostile.good(tmp_path)
+    assert big.stat().st_size > 4096
+    with api(small) as client:
+        up = bearer(client, admin_bearer(client), "uploader")
+        r = _upload(client, big, up)
+        assert r.status_code == 413 and "upload limit of 4096 bytes" in r.json()["detail"]
+        assert list(small.uploads_tmp_dir.iterdir()) == []
+        assert client.get("/api/videos", headers=up).json() == []
