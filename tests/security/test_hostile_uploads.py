@@ -198,11 +198,12 @@ def test_hostile_uploads_fail_clearly_and_harm_nothing(
         on_disk = {str(p.relative_to(settings.data_dir)) for p in settings.videos_dir.iterdir()}
         assert on_disk == stored and len(stored) == len(jobs)
         for rel in stored:
+            assert rel is not None
             p = settings.data_dir / rel
             assert p.stem == hashlib.sha256(p.read_bytes()).hexdigest()
-        from backend.api.main import FRONTEND_DIST
-
-        assert FRONTEND_DIST.resolve() not in settings.videos_dir.resolve().parents
+            # No URL serves the raw file: not the app's static route, not the API.
+            for url in (f"/{rel}", f"/{p.name}", f"/assets/../{rel}"):
+                assert client.get(url).content != p.read_bytes(), url
         assert client.get("/api/health").json()["status"] == "ok"
 
 
