@@ -145,7 +145,8 @@ export function FloorPlan(props: {
                 </title>
               </polygon>
               <text x={cx} y={cy} class="zone-label" text-anchor="middle" dominant-baseline="middle">
-                {z.name}
+                {/* "Open area: fresh produce, …" → "Open area": long names would cover the aisles */}
+                {z.name.split(":")[0]}
               </text>
             </g>
           );

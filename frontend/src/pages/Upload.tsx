@@ -45,15 +45,14 @@ function mb(n: number): string {
 export function UploadPage() {
   const stores = useStores();
   const auth = useAuth();
-  const [storeId, setStoreId] = useState("");
+  const [chosen, setChosen] = useState("");
   const [recordedAt, setRecordedAt] = useState("");
   const [items, setItems] = useState<Item[]>([]);
   const [dragging, setDragging] = useState(false);
   const inputRef = useRef<HTMLInputElement>(null);
 
-  useEffect(() => {
-    if (stores.state === "ok" && !storeId && stores.data.length) setStoreId(stores.data[0].id);
-  }, [stores]);
+  // the first store until the user picks one (never "no store" once stores are loaded)
+  const storeId = chosen || (stores.state === "ok" && stores.data.length ? stores.data[0].id : "");
 
   const patch = (key: string, p: Partial<Item>) =>
     setItems((xs) => xs.map((x) => (x.key === key ? { ...x, ...p } : x)));
@@ -124,16 +123,16 @@ export function UploadPage() {
   }
 
   function addFiles(files: FileList | File[]) {
-    const list = Array.from(files).filter((f) => f.type.startsWith("video/") || /\.(mp4|webm|mov|mkv|avi)$/i.test(f.name));
     if (!storeId) return;
+    const isVideo = (f: File) => f.type.startsWith("video/") || /\.(mp4|webm|mov|mkv|avi)$/i.test(f.name);
     const when = recordedAt;
-    const news = list.map((file, i) => ({
+    const news: Item[] = Array.from(files).map((file, i) => ({
       key: `${Date.now()}-${i}-${file.name}`,
       file,
-      phase: "waiting" as Phase,
+      phase: isVideo(file) ? "waiting" : "failed",
       loaded: 0,
       total: file.size,
-      note: "Waiting",
+      note: isVideo(file) ? "Waiting" : "This is not a video file (MP4, WebM, MOV or MKV); it was not uploaded.",
       job: null,
       sessionId: null,
       duplicate: false,
@@ -141,7 +140,7 @@ export function UploadPage() {
     setItems((xs) => [...news, ...xs]);
     // one upload at a time keeps the bandwidth for the file in front
     (async () => {
-      for (const it of news) await start(it, storeId, when);
+      for (const it of news) if (it.phase === "waiting") await start(it, storeId, when);
     })();
   }
 
@@ -158,7 +157,7 @@ export function UploadPage() {
         <div class="form-row">
           <label>
             Store
-            <select value={storeId} onChange={(e) => setStoreId(e.currentTarget.value)} data-testid="upload-store">
+            <select value={storeId} onChange={(e) => setChosen(e.currentTarget.value)} data-testid="upload-store">
               {storeList.map((s) => (
                 <option value={s.id} key={s.id}>
                   {s.name}

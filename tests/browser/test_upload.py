@@ -1,0 +1,74 @@
+"""A staff member uploads a cart video, watches it being processed, and sees where the cart went."""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+
+import pytest
+from playwright.sync_api import Page, expect
+
+from tests.browser.conftest import screenshot
+
+pytestmark = pytest.mark.browser
+
+
+def test_upload_a_demo_video_and_watch_it_complete(
+    page: Page, store_dir: Path, model_dir: Path | None
+) -> None:
+    video = next((store_dir / "sessions").glob("*/video.mp4"))
+    page.goto("/upload")
+    page.get_by_test_id("upload-recorded-at").fill("2024-03-09T15:23")
+    page.get_by_test_id("file-input").set_input_files(str(video))
+
+    item = page.get_by_test_id("upload-item").first
+    expect(item).to_contain_text(video.name)
+    # the job runs in the real worker: decode, localize, smooth, write
+    expect(item).to_have_attribute("data-phase", re.compile("done|failed"), timeout=200_000)
+    expect(item.get_by_label(f"upload of {video.name}")).to_have_attribute("value", "100")
+    screenshot(page, "upload")
+    note = item.get_by_test_id("upload-note")
+
+    if model_dir is None:
+        # without a trained model the job must fail with the reason in words
+        expect(item).to_have_attribute("data-phase", "failed")
+        expect(note).to_contain_text("Processing failed:")
+        expect(note).to_contain_text(re.compile("model", re.I))
+        return
+
+    expect(item).to_have_attribute("data-phase", "done")
+    expect(note).to_contain_text("The session is ready.")
+    item.get_by_test_id("session-link").click()
+
+    expect(page.get_by_role("heading", level=1)).to_contain_text(
+        re.compile("ready", re.I), timeout=30_000
+    )
+    trajectory = page.get_by_test_id("trajectory")
+    expect(trajectory).to_be_visible()
+    points = trajectory.get_attribute("d") or ""
+    assert points.count("L") > 100, "the trajectory should have one vertex per sampled frame"
+    dwell = page.get_by_test_id("session-dwell-table")
+    expect(dwell.locator("tbody tr").first).to_be_visible(timeout=30_000)
+    assert dwell.locator("tbody tr").count() >= 2, "a whole session crosses several zones"
+    expect(page.get_by_test_id("camera-frame")).to_be_visible()
+    screenshot(page, "session")
+
+
+def test_uploading_the_same_video_again_keeps_one_copy(page: Page, store_dir: Path) -> None:
+    video = next((store_dir / "sessions").glob("*/video.mp4"))
+    page.goto("/upload")
+    page.get_by_test_id("file-input").set_input_files(str(video))
+    first = page.get_by_test_id("upload-item").first
+    expect(first).not_to_have_attribute(
+        "data-phase", re.compile("waiting|uploading"), timeout=60_000
+    )
+    page.reload()
+    page.get_by_test_id("file-input").set_input_files(str(video))
+    again = page.get_by_test_id("upload-item").first
+    expect(again).to_contain_text("already uploaded", timeout=60_000)
+    jobs = page.request.get("/api/jobs?limit=100").json()
+    videos = page.request.get("/api/videos").json()
+    assert sum(v["original_name"] == video.name for v in videos) == 1
+    assert len({j["video_id"] for j in jobs if j["video_id"]}) == len(
+        [j for j in jobs if j["video_id"]]
+    ), "one localization job per video"
