@@ -11,6 +11,7 @@ from contextlib import contextmanager
 from pathlib import Path
 
 import duckdb
+import pyarrow as pa
 
 from backend.analytics.definitions import (
     CELL_SIZES_M,
@@ -101,7 +102,9 @@ DERIVED_DDL = (
         iy INTEGER NOT NULL,
         seconds DOUBLE NOT NULL,
         n_points INTEGER NOT NULL,
-        entries INTEGER NOT NULL
+        entries INTEGER NOT NULL,
+        first_seen BOOLEAN NOT NULL,
+        first_entry BOOLEAN NOT NULL
     )
     """,
     """
@@ -150,11 +153,20 @@ DERIVE_SQL = (
     FROM _stage WHERE still GROUP BY session_id, still_run
     """,
     *(
+        # first_seen / first_entry mark the session's first hour in (or into) the cell, so
+        # "one per session" maps without time filters are a plain sum (see heatmap.py).
         f"""
         INSERT INTO cells
-        SELECT session_id, any_value(store_id), any_value(source), hour_ts, {s!r}, ix{k}, iy{k},
-            sum(dur_s), count(*), sum(enter{k})
-        FROM _stage GROUP BY session_id, hour_ts, ix{k}, iy{k}
+        SELECT *, row_number() OVER w = 1,
+            coalesce(hour_ts = min(CASE WHEN entries > 0 THEN hour_ts END) OVER w, false)
+        FROM (
+            SELECT session_id, any_value(store_id) AS store_id, any_value(source) AS source,
+                hour_ts, {s!r} AS cell_m, ix{k} AS ix, iy{k} AS iy, sum(dur_s) AS seconds,
+                count(*) AS n_points, sum(enter{k}) AS entries
+            FROM _stage GROUP BY session_id, hour_ts, ix{k}, iy{k}
+        )
+        WINDOW w AS (PARTITION BY session_id, ix, iy ORDER BY hour_ts
+            ROWS BETWEEN UNBOUNDED PRECEDING AND UNBOUNDED FOLLOWING)
         """
         for k, s in enumerate(CELL_SIZES_M)
     ),
@@ -178,10 +190,41 @@ class AnalyticsDB:
         self._write_lock = threading.Lock()
         with self._write_lock:
             self._con.execute("SET TimeZone = 'UTC'")
-            self._con.execute(POINTS_DDL)
-            self._con.execute(SESSIONS_DDL)
-            for ddl in DERIVED_DDL:
-                self._con.execute(ddl)
+            old = self._points_without_derived_columns()
+            self._con.execute("BEGIN TRANSACTION")
+            try:
+                if old:
+                    self._con.execute("ALTER TABLE points RENAME TO points_v0")
+                for ddl in (POINTS_DDL, SESSIONS_DDL, *DERIVED_DDL):
+                    self._con.execute(ddl)
+                if old:
+                    self._rebuild_from(self._con, "points_v0")
+                self._con.execute("COMMIT")
+            except BaseException:
+                self._con.execute("ROLLBACK")
+                raise
+
+    def _points_without_derived_columns(self) -> bool:
+        cols = {
+            r[0]
+            for r in self._con.execute(
+                "SELECT column_name FROM information_schema.columns WHERE table_name = 'points'"
+            ).fetchall()
+        }
+        return bool(cols) and "dur_s" not in cols
+
+    def _rebuild_from(self, cur: duckdb.DuckDBPyConnection, table: str) -> None:
+        """Derive every table again from the points of a file made by an older version."""
+        cur.execute("DELETE FROM ingested_sessions")
+        ids = [r[0] for r in cur.execute(f"SELECT DISTINCT session_id FROM {table}").fetchall()]
+        for k in range(0, len(ids), 100):
+            batch = ids[k : k + 100]
+            raw = cur.sql(
+                f"SELECT {', '.join(COLUMNS)} FROM {table} WHERE list_contains($s, session_id)",
+                params={"s": batch},
+            ).to_arrow_table()
+            self._load(cur, raw, batch, origin=table)
+        cur.execute(f"DROP TABLE {table}")
 
     def close(self) -> None:
         self._con.close()
@@ -210,24 +253,33 @@ class AnalyticsDB:
             try:
                 self._delete(cur, sessions)
                 raw = cur.sql(READ_SQL, params={"files": files, "sessions": sessions})
-                stage = derive_points(raw.to_arrow_table())
-                cur.register("_stage", stage)
-                counts = dict(
-                    cur.execute("SELECT session_id, count(*) FROM _stage GROUP BY ALL").fetchall()
-                )
-                missing = [s for s in sessions if s not in counts]
-                if missing:
-                    raise ValueError(f"{files[0]} holds no points for session {missing[0]}")
-                for sql in DERIVE_SQL:
-                    cur.execute(sql)
-                for hook in self.ingest_hooks:
-                    for sid in sessions:
-                        hook(cur, sid)
-                cur.unregister("_stage")
+                n = self._load(cur, raw.to_arrow_table(), sessions, origin=files[0])
                 cur.execute("COMMIT")
             except BaseException:
                 cur.execute("ROLLBACK")
                 raise
+        return n
+
+    def _load(
+        self, cur: duckdb.DuckDBPyConnection, raw: pa.Table, sessions: list[str], origin: str
+    ) -> int:
+        """Insert the points of `sessions` and every derived row (inside the caller's transaction)."""
+        stage = derive_points(raw)
+        cur.register("_stage", stage)
+        try:
+            counts = dict(
+                cur.execute("SELECT session_id, count(*) FROM _stage GROUP BY ALL").fetchall()
+            )
+            missing = [s for s in sessions if s not in counts]
+            if missing:
+                raise ValueError(f"{origin} holds no points for session {missing[0]}")
+            for sql in DERIVE_SQL:
+                cur.execute(sql)
+            for hook in self.ingest_hooks:
+                for sid in sessions:
+                    hook(cur, sid)
+        finally:
+            cur.unregister("_stage")
         return int(sum(counts.values()))
 
     def delete_session(self, session_id: str) -> None:
@@ -242,8 +294,18 @@ class AnalyticsDB:
                 raise
 
     def _delete(self, cur: duckdb.DuckDBPyConnection, session_ids: list[str]) -> None:
-        for table in self.session_tables:
-            cur.execute(f"DELETE FROM {table} WHERE list_contains(?, session_id)", [session_ids])
+        # Only sessions already there: a first ingest then scans nothing, and an equality
+        # filter lets DuckDB skip row groups by their min/max session id.
+        present = [
+            r[0]
+            for r in cur.execute(
+                "SELECT session_id FROM ingested_sessions WHERE list_contains(?, session_id)",
+                [session_ids],
+            ).fetchall()
+        ]
+        for sid in present:
+            for table in self.session_tables:
+                cur.execute(f"DELETE FROM {table} WHERE session_id = ?", [sid])
 
     # Every table keyed by session; a replace deletes from all of them in the same transaction.
     session_tables: tuple[str, ...] = (

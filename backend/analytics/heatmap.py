@@ -28,7 +28,11 @@ def _precomputed_size(cell_m: float) -> float | None:
     return None
 
 
-def _value_expr(metric: Metric, unique_sessions: bool) -> str:
+def _value_expr(metric: Metric, unique_sessions: bool, whole_sessions: bool = False) -> str:
+    if unique_sessions and whole_sessions:
+        # Every hour of every session is in: count each session's first hour in the cell.
+        flag = "first_seen" if metric == "occupancy" else "first_entry"
+        return f"sum(CAST({flag} AS INTEGER))"
     if unique_sessions:
         return (
             "count(DISTINCT session_id)"
@@ -47,9 +51,11 @@ def heatmap_cells(
     unique_sessions: bool = False,
 ) -> list[tuple[int, int, float]]:
     """(ix, iy, value) for every cell with data, before normalization."""
-    value = _value_expr(metric, unique_sessions)
     where, params = filters.where("hour_ts")
     size = _precomputed_size(cell_m)
+    no_time = filters.date_from is None and filters.date_to is None
+    no_time = no_time and not filters.hours and not filters.weekdays
+    value = _value_expr(metric, unique_sessions, whole_sessions=no_time and size is not None)
     if size is not None:
         sql = f"SELECT ix, iy, {value} FROM cells {where} AND cell_m = ? GROUP BY ix, iy"
         params = [*params, size]

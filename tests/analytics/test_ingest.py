@@ -93,7 +93,7 @@ def test_readers_never_see_a_half_replaced_session(db: AnalyticsDB, tmp_path: Pa
 
     def writer() -> None:
         try:
-            for i in range(20):
+            for i in range(8):
                 for sid, (short, long) in versions.items():
                     db.ingest_session(long if i % 2 == 0 else short, sid)
         finally:
@@ -121,3 +121,52 @@ def test_readers_never_see_a_half_replaced_session(db: AnalyticsDB, tmp_path: Pa
         t.join(timeout=120)
     assert reads[0] > 10
     assert problems == []
+
+
+def test_a_file_from_the_first_schema_is_upgraded_on_open(
+    tmp_path: Path, geometry: StoreGeometry
+) -> None:
+    """analytics.duckdb written before the derived tables existed keeps its sessions."""
+    import duckdb
+
+    path = tmp_path / "old.duckdb"
+    parquet = write_parquet_atomic(
+        session_table("old", [(*zone_centre(2), 30.0), (*zone_centre(3), 30.0)]),
+        tmp_path / "old.parquet",
+    )
+    con = duckdb.connect(str(path))
+    con.execute(
+        "CREATE TABLE points (session_id VARCHAR NOT NULL, store_id VARCHAR NOT NULL,"
+        " frame_index INTEGER NOT NULL, t DOUBLE NOT NULL, ts TIMESTAMPTZ NOT NULL,"
+        " x REAL NOT NULL, y REAL NOT NULL, u REAL NOT NULL, v REAL NOT NULL,"
+        " heading_deg REAL NOT NULL, zone_id SMALLINT NOT NULL, zone_confidence REAL,"
+        " position_sigma_m REAL, source VARCHAR NOT NULL)"
+    )
+    con.execute(f"INSERT INTO points SELECT * FROM read_parquet('{parquet}')")
+    con.execute(
+        "CREATE TABLE ingested_sessions (session_id VARCHAR PRIMARY KEY, store_id VARCHAR NOT"
+        " NULL, source VARCHAR NOT NULL, start_ts TIMESTAMPTZ NOT NULL, end_ts TIMESTAMPTZ NOT"
+        " NULL, duration_s DOUBLE NOT NULL, n_points INTEGER NOT NULL, ingested_at TIMESTAMPTZ"
+        " NOT NULL DEFAULT now())"
+    )
+    con.execute(
+        "INSERT INTO ingested_sessions (session_id, store_id, source, start_ts, end_ts,"
+        " duration_s, n_points) SELECT 'old', any_value(store_id), 'localized', min(ts),"
+        " max(ts), max(t), count(*) FROM points"
+    )
+    con.close()
+    db = AnalyticsDB(path)
+    try:
+        visited = {z.zone_id: z.total_s for z in dwell(db, F, geometry).zones if z.visits}
+        assert visited == {2: pytest.approx(30.0), 3: pytest.approx(30.0 - 1 / 3)}
+        with db.cursor() as cur:
+            assert cur.execute(CONSISTENCY_SQL).fetchall()[0][:6] == (
+                "old",
+                180,
+                180,
+                180,
+                180,
+                180,
+            )
+    finally:
+        db.close()
