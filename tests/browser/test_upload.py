@@ -6,7 +6,7 @@ import re
 from pathlib import Path
 
 import pytest
-from playwright.sync_api import Page, expect
+from playwright.sync_api import Page, Route, expect
 
 from tests.browser.conftest import screenshot
 
@@ -18,6 +18,7 @@ def test_upload_a_demo_video_and_watch_it_complete(
 ) -> None:
     video = next((store_dir / "sessions").glob("*/video.mp4"))
     page.goto("/upload")
+    page.get_by_test_id("upload-store").select_option("demo")
     page.get_by_test_id("upload-recorded-at").fill("2024-03-09T15:23")
     page.get_by_test_id("file-input").set_input_files(str(video))
 
@@ -26,6 +27,7 @@ def test_upload_a_demo_video_and_watch_it_complete(
     # the job runs in the real worker: decode, localize, smooth, write
     expect(item).to_have_attribute("data-phase", re.compile("done|failed"), timeout=200_000)
     expect(item.get_by_label(f"upload of {video.name}")).to_have_attribute("value", "100")
+    page.locator("body").click(position={"x": 5, "y": 790})  # no focus ring in the picture
     screenshot(page, "upload")
     note = item.get_by_test_id("upload-note")
 
@@ -57,6 +59,7 @@ def test_upload_a_demo_video_and_watch_it_complete(
 def test_uploading_the_same_video_again_keeps_one_copy(page: Page, store_dir: Path) -> None:
     video = next((store_dir / "sessions").glob("*/video.mp4"))
     page.goto("/upload")
+    page.get_by_test_id("upload-store").select_option("demo")
     page.get_by_test_id("file-input").set_input_files(str(video))
     first = page.get_by_test_id("upload-item").first
     expect(first).not_to_have_attribute(
@@ -72,3 +75,32 @@ def test_uploading_the_same_video_again_keeps_one_copy(page: Page, store_dir: Pa
     assert len({j["video_id"] for j in jobs if j["video_id"]}) == len(
         [j for j in jobs if j["video_id"]]
     ), "one localization job per video"
+
+
+def test_a_dropped_connection_is_retried_without_a_second_copy(page: Page, store_dir: Path) -> None:
+    video = next((store_dir / "sessions").glob("*/video.webm"))
+    dropped: list[str] = []
+
+    def drop_first_upload(route: Route) -> None:
+        if route.request.method == "POST" and not dropped:
+            dropped.append(route.request.url)
+            route.abort("connectionreset")
+        else:
+            route.continue_()
+
+    page.route("**/api/videos", drop_first_upload)
+    page.goto("/upload")
+    page.get_by_test_id("upload-store").select_option("demo")
+    page.get_by_test_id("file-input").set_input_files(str(video))
+    item = page.get_by_test_id("upload-item").first
+    expect(item.get_by_test_id("upload-note")).to_contain_text("retry 1", timeout=10_000)
+    expect(item).to_have_attribute("data-phase", re.compile("processing|done|failed"))
+    assert dropped, "the first attempt was cut off"
+    videos = page.request.get("/api/videos").json()
+    assert sum(v["original_name"] == video.name for v in videos) == 1
+
+    # the job can be cancelled from the jobs table; the upload row says so in words
+    page.get_by_role("button", name="Cancel").first.click()
+    expect(item.get_by_test_id("upload-note")).to_contain_text(
+        re.compile("cancelled|failed|ready"), timeout=60_000
+    )

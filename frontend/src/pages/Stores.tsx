@@ -59,6 +59,7 @@ function CreateStore() {
   const [msg, setMsg] = useState<{ error: boolean; text: string } | null>(null);
   async function submit(e: Event) {
     e.preventDefault();
+    setMsg(null);
     const r = await calls.createStore({ slug, name, width_m: Number(w), height_m: Number(h), zones: [] });
     if (r.state === "ok") {
       reloadStores();
@@ -116,8 +117,9 @@ export function StoreSetupPage({ id }: { id: string }) {
   return <Setup store={store} />;
 }
 
-function Setup({ store }: { store: Store }) {
-  const [zones, setZones] = useState<Zone[]>(store.zones);
+function Setup(props: { store: Store }) {
+  const [store, setStore] = useState<Store>(props.store);
+  const [zones, setZones] = useState<Zone[]>(props.store.zones);
   const [draft, setDraft] = useState<[number, number][]>([]);
   const [zname, setZname] = useState("");
   const [dept, setDept] = useState("");
@@ -125,7 +127,13 @@ function Setup({ store }: { store: Store }) {
   const [w, setW] = useState(String(store.width_m));
   const [h, setH] = useState(String(store.height_m));
   const [file, setFile] = useState<File | null>(null);
-  const preview: Store = { ...store, zones };
+  const [bust, setBust] = useState(0);
+  // the image URL stays the same after an upload: a query string defeats the browser cache
+  const preview: Store = {
+    ...store,
+    zones,
+    floorplan_url: store.floorplan_url && bust ? `${store.floorplan_url}?v=${bust}` : store.floorplan_url,
+  };
 
   const report = (r: { state: string; message?: string }, ok: string) =>
     setMsg(
@@ -140,13 +148,21 @@ function Setup({ store }: { store: Store }) {
     e.preventDefault();
     if (!file) return;
     const r = await calls.putFloorplan(store.id, file, Number(w), Number(h));
-    report(r, "Floor plan saved.");
-    if (r.state === "ok") reloadStores();
+    report(r, `Floor plan saved: the image spans ${w} × ${h} m.`);
+    if (r.state === "ok") {
+      setStore(r.data);
+      setBust(Date.now());
+      reloadStores();
+    }
   }
   async function saveZones() {
     const r = await calls.putZones(store.id, zones);
-    report(r, `${zones.length} zones saved.`);
-    if (r.state === "ok") reloadStores();
+    report(r, `${zones.length} ${zones.length === 1 ? "zone" : "zones"} saved.`);
+    if (r.state === "ok") {
+      setStore(r.data);
+      setZones(r.data.zones);
+      reloadStores();
+    }
   }
   function addZone() {
     if (draft.length < 3 || !zname.trim()) return;
@@ -175,13 +191,23 @@ function Setup({ store }: { store: Store }) {
       </p>
       <h1>Set up {store.name}</h1>
       {msg && (
-        <p class={msg.error ? "state error" : "state empty"} role="status">
+        <p class={msg.error ? "state error" : "state empty"} role="status" data-testid="setup-message">
           {msg.text}
         </p>
       )}
       <div class="session-grid">
         <Panel title="Zones: click the plan to draw" id="zones-draw">
-          <FloorPlan store={preview} draft={draft} onPoint={(x, y) => setDraft([...draft, [x, y]])} label={`Floor plan of ${store.name} for drawing zones`} />
+          <FloorPlan
+            store={preview}
+            draft={draft}
+            onPoint={(x, y) => setDraft([...draft, [x, y]])}
+            label={`Floor plan of ${store.name} for drawing zones`}
+            testId="setup-floorplan"
+          />
+          <p class="muted small">
+            Click the corners of a zone in order, name it, then add it. Points are in metres from the plan's bottom-left corner
+            {draft.length > 0 && <>: {draft.map(([x, y]) => `(${x}, ${y})`).join(" ")}</>}.
+          </p>
           <div class="form-row">
             <label>
               Zone name

@@ -19,6 +19,7 @@ interface Item {
   duplicate: boolean;
 }
 
+const STORE_KEY = "egocart.upload.store";
 const TERMINAL = new Set(["succeeded", "failed", "cancelled"]);
 const STAGE_WORDS: Record<string, string> = {
   queued: "Waiting for a worker",
@@ -45,14 +46,20 @@ function mb(n: number): string {
 export function UploadPage() {
   const stores = useStores();
   const auth = useAuth();
-  const [chosen, setChosen] = useState("");
+  // staff upload for the same store day after day: remember the last choice
+  const [chosen, setChosenState] = useState(() => localStorage.getItem(STORE_KEY) ?? "");
+  const setChosen = (id: string) => {
+    localStorage.setItem(STORE_KEY, id);
+    setChosenState(id);
+  };
   const [recordedAt, setRecordedAt] = useState("");
   const [items, setItems] = useState<Item[]>([]);
   const [dragging, setDragging] = useState(false);
   const inputRef = useRef<HTMLInputElement>(null);
 
   // the first store until the user picks one (never "no store" once stores are loaded)
-  const storeId = chosen || (stores.state === "ok" && stores.data.length ? stores.data[0].id : "");
+  const known = stores.state === "ok" && stores.data.some((s) => s.id === chosen);
+  const storeId = known ? chosen : stores.state === "ok" && stores.data.length ? stores.data[0].id : "";
 
   const patch = (key: string, p: Partial<Item>) =>
     setItems((xs) => xs.map((x) => (x.key === key ? { ...x, ...p } : x)));
