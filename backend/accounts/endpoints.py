@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 from datetime import UTC, datetime
+from typing import Annotated
 
-from fastapi import APIRouter, HTTPException, Request, Response
+from fastapi import APIRouter, HTTPException, Path, Request, Response
 
 from backend.accounts import service, tokens
 from backend.accounts.models import User
@@ -20,7 +21,7 @@ from backend.accounts.schemas import (
     UserPatch,
 )
 from backend.api.deps import CurrentUser, DbSession, SettingsDep
-from backend.api.security import CSRF_COOKIE, SESSION_COOKIE
+from backend.api.security import CSRF_COOKIE, MAX_DB_INT, SESSION_COOKIE
 from backend.core.settings import Settings
 
 router = APIRouter(tags=["auth"])
@@ -139,7 +140,9 @@ def create_user(body: UserCreate, db: DbSession) -> User:
 
 
 @router.patch("/api/users/{user_id}", response_model=UserDetail)
-def update_user(user_id: int, body: UserPatch, db: DbSession) -> User:
+def update_user(
+    user_id: Annotated[int, Path(ge=1, le=MAX_DB_INT)], body: UserPatch, db: DbSession
+) -> User:
     """Change an account's role, activity or password (its sessions and tokens end)."""
     target = db.get(User, user_id)
     if target is None:

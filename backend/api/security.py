@@ -25,6 +25,8 @@ SESSION_COOKIE = "egocart_session"
 CSRF_COOKIE = "egocart_csrf"
 CSRF_HEADER = "X-CSRF-Token"
 UNSAFE = frozenset({"POST", "PUT", "PATCH", "DELETE"})
+# The largest id SQLite and PostgreSQL BIGINT hold; larger numbers overflow the driver (a 500).
+MAX_DB_INT = 2**63 - 1
 
 
 class Access(enum.Enum):
@@ -141,9 +143,10 @@ def _owner_of(db: Session, request: Request) -> tuple[str, int | None] | None:
     params = request.path_params
     if "job_id" in params:
         try:
-            job = db.get(Job, int(params["job_id"]))
+            job_id = int(params["job_id"])
         except ValueError:
             return None
+        job = db.get(Job, job_id) if 0 < job_id <= MAX_DB_INT else None
         return ("job", job.created_by) if job else None
     if "video_id" in params:
         video = db.get(Video, str(params["video_id"]))

@@ -2,11 +2,13 @@
 
 from __future__ import annotations
 
-from fastapi import APIRouter, HTTPException, Query, Request
+from typing import Annotated
+
+from fastapi import APIRouter, HTTPException, Path, Query, Request
 from sqlalchemy import select
 
 from backend.api.deps import DbSession
-from backend.api.security import owner_scope
+from backend.api.security import MAX_DB_INT, owner_scope
 from backend.jobs import queue
 from backend.jobs.models import Job
 from backend.jobs.schemas import JobOut
@@ -34,7 +36,7 @@ def list_jobs(
 
 
 @router.get("/{job_id}", response_model=JobOut)
-def get_job(job_id: int, db: DbSession) -> Job:
+def get_job(job_id: Annotated[int, Path(ge=1, le=MAX_DB_INT)], db: DbSession) -> Job:
     """One job with its progress (percent and stage) and error text."""
     job = db.get(Job, job_id)
     if job is None:
@@ -43,7 +45,7 @@ def get_job(job_id: int, db: DbSession) -> Job:
 
 
 @router.post("/{job_id}/cancel", response_model=JobOut)
-def cancel_job(job_id: int, db: DbSession) -> Job:
+def cancel_job(job_id: Annotated[int, Path(ge=1, le=MAX_DB_INT)], db: DbSession) -> Job:
     """Cancel a queued job, or ask the worker to stop a running one."""
     job = db.get(Job, job_id)
     if job is None:

@@ -29,7 +29,7 @@ def list_sessions(
     status: str | None = Query(None, max_length=16),
     source: str | None = Query(None, max_length=16),
     limit: int = Query(200, ge=1, le=5000),
-    offset: int = Query(0, ge=0),
+    offset: int = Query(0, ge=0, le=2**62),
 ) -> list[CartSession]:
     """Sessions newest first."""
     return service.list_sessions(
