@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import os
 import shutil
 import socket
@@ -35,9 +36,19 @@ def _egocart(*args: str, env: dict[str, str] | None = None, timeout: float = 900
     )
 
 
+def _code_key(*folders: str) -> str:
+    """A short hash of the sources that produce a cached artefact, so edits rebuild it."""
+    h = hashlib.sha256()
+    for folder in folders:
+        for f in sorted((REPO / folder).rglob("*.py")):
+            h.update(f.relative_to(REPO).as_posix().encode())
+            h.update(f.read_bytes())
+    return h.hexdigest()[:12]
+
+
 def demo_store_dir() -> Path:
     """The tiny demo store (store.json, plans, one session video), generated once and cached."""
-    out = CACHE / "store-tiny-seed1"
+    out = CACHE / f"store-tiny-seed1-{_code_key('worker/sim')}"
     if not (out / "manifest.json").is_file():
         tmp = out.with_name(out.name + ".tmp")
         shutil.rmtree(tmp, ignore_errors=True)
@@ -49,7 +60,8 @@ def demo_store_dir() -> Path:
 
 def demo_model_dir(store_dir: Path) -> Path | None:
     """A quickly trained localization model for the tiny store, cached; None if training fails."""
-    out = CACHE / "model-tiny-seed1"
+    key = _code_key("worker/localize", "worker/train")
+    out = CACHE / f"model-{store_dir.name}-{key}"
     if not (out / "metrics.json").is_file():
         tmp = out.with_name(out.name + ".tmp")
         shutil.rmtree(tmp, ignore_errors=True)

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import re
+
 import pytest
 from playwright.sync_api import Page, expect
 
@@ -36,3 +38,11 @@ def test_sessions_list_and_playback(page: Page) -> None:
     page.keyboard.press("Home")
     assert marker.get_attribute("transform") == start
     screenshot(page, "session-playback")
+
+    # the 3D scene is started on demand and opens in its own tab
+    with page.context.expect_page(timeout=60_000) as popup:
+        page.get_by_role("button", name="Open 3D view").click()
+    scene = popup.value
+    scene.wait_for_url(re.compile(r"^http://[^/]+:\d+/"), timeout=60_000)
+    assert scene.url.rstrip("/") != page.url.rstrip("/")
+    scene.close()

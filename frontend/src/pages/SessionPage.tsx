@@ -374,8 +374,9 @@ function SceneButton({ sessionId }: { sessionId: string }) {
     const r = await calls.scene(sessionId);
     if (r.state === "ok") {
       setState("idle");
-      if (tab) tab.location.href = r.data.url;
-      else window.location.href = r.data.url;
+      const url = sceneUrl(r.data.url);
+      if (tab) tab.location.href = url;
+      else window.location.href = url;
       return;
     }
     tab?.close();
@@ -394,4 +395,16 @@ function SceneButton({ sessionId }: { sessionId: string }) {
       {state === "error" && <span class="error-text small"> {msg}</span>}
     </span>
   );
+}
+
+/** The viewer runs on the API's machine: a "localhost" URL means this page's host when viewed remotely. */
+function sceneUrl(raw: string): string {
+  try {
+    const u = new URL(raw, window.location.href);
+    const local = ["localhost", "127.0.0.1", "0.0.0.0"];
+    if (local.includes(u.hostname) && !local.includes(window.location.hostname)) u.hostname = window.location.hostname;
+    return u.toString();
+  } catch {
+    return raw;
+  }
 }
