@@ -60,7 +60,8 @@ def _pct(ms: list[float], q: float) -> float:
 @click.option("--repeats", default=30, show_default=True, help="Warm DuckDB runs per endpoint.")
 @click.option("--pandas-repeats", default=3, show_default=True, help="pandas runs per endpoint.")
 @click.option("--batch", default=100, show_default=True, help="Sessions per ingest transaction.")
-@click.option("--workdir", type=click.Path(path_type=Path), default=None, help="Keep files here.")
+@click.option("--workdir", type=click.Path(path_type=Path), default=None, help="Temp files here.")
+@click.option("--markdown", "show_markdown", is_flag=True, help="Also print the table as Markdown.")
 def bench_analytics(
     points: int,
     session_s: float,
@@ -70,12 +71,24 @@ def bench_analytics(
     pandas_repeats: int,
     batch: int,
     workdir: Path | None,
+    show_markdown: bool,
 ) -> None:
     """Ingest N points, then p50/p95 per endpoint in DuckDB and the speed-up over pandas."""
-    console = Console()
+    console = Console(width=110)
     console.print(f"{os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.1f} at start")
     with tempfile.TemporaryDirectory(dir=workdir) as tmp:
-        _run(console, Path(tmp), points, session_s, fps, noise_m, repeats, pandas_repeats, batch)
+        _run(
+            console,
+            Path(tmp),
+            points,
+            session_s,
+            fps,
+            noise_m,
+            repeats,
+            pandas_repeats,
+            batch,
+            show_markdown,
+        )
 
 
 def _run(
@@ -88,6 +101,7 @@ def _run(
     repeats: int,
     pandas_repeats: int,
     batch: int,
+    show_markdown: bool,
 ) -> None:
     store = GridStore()
     geo = StoreGeometry.from_spec(store.spec())
@@ -174,6 +188,16 @@ def _run(
             lambda: heatmap(db, f_all, geo, cell_m=0.5, metric="visits", unique_sessions=True),
             lambda: ref.heatmap(df, f_all, cell_m=0.5, metric="visits", unique_sessions=True),
         ),
+        (
+            "heatmap occupancy 0.5 m, unique, filtered",
+            lambda: heatmap(db, f_cut, geo, cell_m=0.5, unique_sessions=True),
+            lambda: ref.heatmap(df, f_cut, cell_m=0.5, unique_sessions=True),
+        ),
+        (
+            "heatmap occupancy 0.75 m (from points)",
+            lambda: heatmap(db, f_all, geo, cell_m=0.75),
+            lambda: ref.heatmap(df, f_all, cell_m=0.75),
+        ),
         ("occupancy", lambda: occupancy(db, f_all, geo), lambda: ref.occupancy(df, f_all)),
         ("stops", lambda: stops(db, f_all, geo), lambda: ref.stops(df, f_all)),
         ("compare", lambda: compare(db, f_all, geo, a=a, b=b), ref_compare),
@@ -205,10 +229,14 @@ def _run(
             p_ms = _times(pandas_fn, pandas_repeats)
             rows.append((name, d_ms, p_ms))
             progress.advance(task)
+    markdown = [
+        "| endpoint | DuckDB p50 ms | DuckDB p95 ms | pandas p50 ms | speed-up | goals |",
+        "|---|---:|---:|---:|---:|---|",
+    ]
     for name, d_ms, p_ms in rows:
         speedup = _pct(p_ms, 50) / _pct(d_ms, 50)
         ok = _pct(d_ms, 95) <= GOAL_P95_MS and speedup >= GOAL_SPEEDUP
-        table.add_row(
+        cells = (
             name,
             f"{_pct(d_ms, 50):.1f}",
             f"{_pct(d_ms, 95):.1f}",
@@ -216,7 +244,11 @@ def _run(
             f"{speedup:.0f}x",
             "met" if ok else "missed",
         )
+        table.add_row(*cells)
+        markdown.append("| " + " | ".join(cells) + " |")
     console.print(table)
+    if show_markdown:
+        console.print("\n".join(markdown), markup=False, highlight=False, soft_wrap=True)
     console.print(
         f"DuckDB and pandas agree on dwell and transitions: {'yes' if agree else 'NO'};"
         f" goals: p95 <= {GOAL_P95_MS:g} ms warm, >= {GOAL_SPEEDUP:g}x pandas"

@@ -7,13 +7,19 @@ from datetime import date
 from backend.analytics.db import AnalyticsDB
 from backend.analytics.dwell import DEFAULT_MIN_VISIT_S, dwell
 from backend.analytics.filters import AnalyticsFilters
-from backend.analytics.schemas import CompareResult, CompareRow, PeriodSummary, StoreGeometry
+from backend.analytics.schemas import (
+    CompareResult,
+    CompareRow,
+    DwellRow,
+    PeriodSummary,
+    StoreGeometry,
+)
 from backend.analytics.transitions import transitions
 
 
 def _summary(
     db: AnalyticsDB, f: AnalyticsFilters, geometry: StoreGeometry, min_visit_s: float
-) -> tuple[PeriodSummary, dict]:
+) -> tuple[PeriodSummary, dict[int, DwellRow]]:
     d = dwell(db, f, geometry, min_visit_s=min_visit_s)
     tr = transitions(db, f, geometry, min_visit_s=min_visit_s)
     where, params = f.where("hour_ts")
@@ -31,6 +37,21 @@ def _summary(
     return summary, {r.zone_id: r for r in d.zones}
 
 
+def _empty(like: DwellRow) -> DwellRow:
+    """The row of a zone nobody visited in a period (it appears only in the other one)."""
+    return like.model_copy(
+        update={
+            "total_s": 0.0,
+            "share_of_time": 0.0,
+            "visits": 0,
+            "mean_visit_s": None,
+            "median_visit_s": None,
+            "sessions": 0,
+            "reach": 0.0,
+        }
+    )
+
+
 def compare(
     db: AnalyticsDB,
     filters: AnalyticsFilters,
@@ -44,8 +65,9 @@ def compare(
     sa, za = _summary(db, filters.with_dates(*a), geometry, min_visit_s)
     sb, zb = _summary(db, filters.with_dates(*b), geometry, min_visit_s)
     rows = []
-    for zid in za:
-        ra, rb = za[zid], zb[zid]
+    for zid in [*za, *(z for z in zb if z not in za)]:
+        ra = za.get(zid) or _empty(zb[zid])
+        rb = zb.get(zid) or _empty(ra)
         med = (
             rb.median_visit_s - ra.median_visit_s
             if ra.median_visit_s is not None and rb.median_visit_s is not None

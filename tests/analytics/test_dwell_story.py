@@ -109,3 +109,21 @@ def test_a_cart_standing_in_a_zone_makes_a_stop_there(
     assert s[5].stop_s == pytest.approx(26.0)
     assert s[6].stop_s == pytest.approx(8.0 - 1 / 3)
     assert s[5].still_share == pytest.approx(26.0 / (30.0 - 0.0))
+
+
+def test_comparing_two_days_lists_zones_seen_in_either(
+    shop: AnalyticsDB, geometry: StoreGeometry
+) -> None:
+    from backend.analytics.compare import compare
+
+    small = geometry.model_copy(update={"zones": [z for z in geometry.zones if z.id != 3]})
+    monday = MONDAY.date()
+    tuesday = monday + timedelta(days=1)
+    cmp = compare(shop, F, small, a=(monday, monday), b=(tuesday, tuesday))
+    rows = {r.zone_id: r for r in cmp.zones}
+    # Zone 3 is missing from the store spec (deleted since) but Tuesday's cart stood there.
+    assert rows[3].a.visits == 0 and rows[3].b.visits == 1
+    assert rows[3].total_s_diff == pytest.approx(40.0 - 1 / 3)
+    assert rows[0].visits_diff == -2 and rows[0].a.total_s == pytest.approx(160.0)
+    assert (cmp.a.sessions, cmp.b.sessions) == (2, 1)
+    assert cmp.a.transitions == 4 and cmp.b.transitions == 0
