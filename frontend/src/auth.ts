@@ -24,6 +24,10 @@ export async function refreshAuth(): Promise<void> {
   else set({ state: "anonymous" });
 }
 
+window.addEventListener("egocart:unauthorized", () => {
+  if (auth.state === "user") set({ state: "anonymous", message: "Your session ended; please sign in again." });
+});
+
 export async function login(username: string, password: string): Promise<string | null> {
   const r = await calls.login(username, password);
   if (r.state === "ok") {

@@ -45,3 +45,17 @@ def test_roles_shape_the_app(context: BrowserContext, stack: Stack) -> None:
     login(page, stack.url, "analyst")
     page.goto("/dashboard?store_id=demo")
     expect(page.get_by_test_id("export-dwell-csv").first).to_be_visible(timeout=30_000)
+
+
+def test_an_ended_session_returns_to_the_login_page(context: BrowserContext, stack: Stack) -> None:
+    page = context.new_page()
+    login(page, stack.url, "analyst")
+    page.goto("/sessions")
+    expect(page.get_by_test_id("sessions-table")).to_be_visible()
+    context.clear_cookies()  # the server-side session is gone, e.g. after a logout elsewhere
+    page.get_by_role("navigation", name="Main").get_by_role("link", name="Dashboard").click()
+    expect(page.get_by_text("Your session ended; please sign in again.")).to_be_visible()
+    page.get_by_label("User name").fill("analyst")
+    page.get_by_label("Password").fill("demo-analyst-pass")
+    page.get_by_role("button", name="Sign in").click()
+    expect(page.get_by_test_id("heatmap")).to_be_visible(timeout=30_000)

@@ -85,14 +85,26 @@ def test_dwell_csv_export_downloads_the_filtered_rows(page: Page) -> None:
     assert exported < everything["total_s"]
 
 
-def test_visits_export_matches_the_dwell_table(page: Page) -> None:
-    page.goto("/dashboard?store_id=demo&hours=12-15")
-    expect(page.get_by_test_id("dwell-chart")).to_have_attribute("data-ready", "1", timeout=60_000)
+def _visits_csv(page: Page) -> list[dict[str, str]]:
     with page.expect_download() as info:
         page.get_by_label("Download zone visits as CSV").click()
-    rows = list(csv.DictReader(io.StringIO(info.value.path().read_text(encoding="utf-8"))))
-    dwell = page.request.get(
-        "/api/analytics/dwell?store_id=demo&" + "&".join(f"hours={h}" for h in range(12, 16))
-    ).json()
+    return list(csv.DictReader(io.StringIO(info.value.path().read_text(encoding="utf-8"))))
+
+
+def test_visits_export_follows_the_pass_through_threshold(page: Page) -> None:
+    page.goto("/dashboard?store_id=demo&hours=12-15")
+    expect(page.get_by_test_id("dwell-chart")).to_have_attribute("data-ready", "1", timeout=60_000)
+    hours = "&".join(f"hours={h}" for h in range(12, 16))
+    rows = _visits_csv(page)
+    dwell = page.request.get(f"/api/analytics/dwell?store_id=demo&{hours}").json()
+    assert dwell["min_visit_s"] == 5
     assert len(rows) == sum(z["visits"] for z in dwell["zones"])
     assert len({r["session_id"] for r in rows}) == dwell["sessions"]
+    assert min(float(r["duration_s"]) for r in rows) >= 5
+
+    # counting every stay, however short, gives more visits, in the table and the file alike
+    page.get_by_label("Count a visit after").select_option("0")
+    expect(page).to_have_url(re.compile(r"min_visit_s=0"))
+    every = page.request.get(f"/api/analytics/dwell?store_id=demo&{hours}&min_visit_s=0").json()
+    rows_all = _visits_csv(page)
+    assert len(rows_all) == sum(z["visits"] for z in every["zones"]) > len(rows)

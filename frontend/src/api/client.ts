@@ -38,8 +38,18 @@ const csrf: Middleware = {
   },
 };
 
+// A 401 anywhere but the sign-in routes means the session ended: auth.ts shows the login page.
+const expiry: Middleware = {
+  onResponse({ request, response }) {
+    if (response.status === 401 && !new URL(request.url).pathname.startsWith("/api/auth/")) {
+      window.dispatchEvent(new Event("egocart:unauthorized"));
+    }
+    return response;
+  },
+};
+
 export const api = createClient<paths>({ baseUrl: "", credentials: "same-origin" });
-api.use(csrf);
+api.use(csrf, expiry);
 
 /** Turn any API error body (FastAPI detail string or validation list) into words. */
 export function errorText(error: unknown, status?: number): string {

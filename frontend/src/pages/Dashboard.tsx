@@ -11,6 +11,7 @@ import { OKABE_ITO, VIRIDIS_CSS, VIRIDIS_PLOTLY } from "../components/colors";
 import { Empty, ErrorBox, Loading, Panel, fmtDuration, fmtNum, fmtPct } from "../components/ui";
 
 type Metric = "occupancy" | "visits";
+const MIN_VISITS = [0, 2, 5, 10, 30, 60];
 type Normalize = "seconds" | "per_session" | "percent";
 
 export function DashboardPage() {
@@ -42,26 +43,32 @@ function Dashboard(props: { store: Store; stores: Store[]; filters: Filters; que
   const exports = can(auth, "export");
   const af = useMemo(() => apiFilters(filters), [JSON.stringify(filters)]);
   const key = JSON.stringify(af);
+  const mvRaw = query.get("min_visit_s");
+  const minVisit = mvRaw !== null && MIN_VISITS.includes(Number(mvRaw)) ? Number(mvRaw) : 5;
+  // dwell, flows and comparisons ignore pass-throughs shorter than this
+  const afv = useMemo(() => ({ ...af, min_visit_s: minVisit }), [key, minVisit]);
+  const vkey = `${key}|${minVisit}`;
   const metric = (query.get("metric") as Metric) || "occupancy";
   const normalize = (query.get("normalize") as Normalize) || "seconds";
 
   return (
     <div class="page">
       <h1>{store.name}: store dashboard</h1>
-      <FilterBar {...props} />
+      <FilterBar {...props} minVisit={minVisit} />
       <div class="dash-grid">
         <HeatmapPanel store={store} af={af} fkey={key} metric={metric} normalize={normalize} query={query} exports={exports} />
-        <DwellPanel af={af} fkey={key} exports={exports} />
-        <TransitionsPanel af={af} fkey={key} exports={exports} kind={query.get("flow") === "sankey" ? "sankey" : "matrix"} query={query} />
+        <DwellPanel af={afv} fkey={vkey} exports={exports} />
+        <TransitionsPanel af={afv} fkey={vkey} exports={exports} kind={query.get("flow") === "sankey" ? "sankey" : "matrix"} query={query} />
         <OccupancyPanel af={af} fkey={key} exports={exports} />
-        <ComparePanel af={af} fkey={key} query={query} exports={exports} />
-        {exports && <ExportsPanel af={af} metric={metric} normalize={normalize} />}
+        <StopsPanel af={af} fkey={key} exports={exports} />
+        <ComparePanel af={afv} fkey={vkey} query={query} exports={exports} />
+        {exports && <ExportsPanel af={afv} metric={metric} normalize={normalize} />}
       </div>
     </div>
   );
 }
 
-function FilterBar({ stores, filters, query }: { stores: Store[]; filters: Filters; query: URLSearchParams }) {
+function FilterBar({ stores, filters, query, minVisit }: { stores: Store[]; filters: Filters; query: URLSearchParams; minVisit: number }) {
   const update = (p: Partial<Filters>) => setFilters({ ...filters, ...p }, query);
   const toggle = <T,>(xs: T[], x: T) => (xs.includes(x) ? xs.filter((y) => y !== x) : [...xs, x]);
   const hours = Array.from({ length: 24 }, (_, h) => h);
@@ -141,6 +148,20 @@ function FilterBar({ stores, filters, query }: { stores: Store[]; filters: Filte
           </label>
         ))}
       </fieldset>
+      <label>
+        Count a visit after
+        <select
+          value={String(minVisit)}
+          onChange={(e) => setParam(query, "min_visit_s", e.currentTarget.value === "5" ? null : e.currentTarget.value)}
+          title="Shorter stays in a zone are pass-throughs: they count for the heatmap, not for dwell, visits or flows"
+        >
+          {MIN_VISITS.map((s) => (
+            <option key={s} value={s}>
+              {s} s
+            </option>
+          ))}
+        </select>
+      </label>
       <button type="button" class="link-button" onClick={() => navigate(`/dashboard?store_id=${encodeURIComponent(filters.store_id)}`, true)}>
         Clear filters
       </button>
@@ -376,6 +397,67 @@ function OccupancyPanel(props: { af: object; fkey: string; exports: boolean }) {
         <>
           <Plot figure={hourFig} label="Sessions by hour of day" height={220} testId="occupancy-hour" />
           <Plot figure={gridFig} label="Sessions by weekday and hour" height={260} />
+        </>
+      )}
+    </Panel>
+  );
+}
+
+function StopsPanel(props: { af: object; fkey: string; exports: boolean }) {
+  const [stops, retry] = useLoad(
+    () => load(() => api.GET("/api/analytics/stops", { params: { query: props.af as { store_id: string } } })),
+    [props.fkey],
+  );
+  const rows = stops.state === "ok" ? stops.data.zones.filter((z) => z.stops > 0).sort((a, b) => b.stop_s - a.stop_s) : [];
+  return (
+    <Panel
+      title="Where carts stand still"
+      id="stops-panel"
+      actions={
+        props.exports &&
+        rows.length > 0 && (
+          <ClientCsv
+            label="stops per zone"
+            filename="stops.csv"
+            header={["zone_id", "zone", "stops", "stop_s", "median_stop_s", "still_share", "sessions"]}
+            rows={rows.map((z) => [z.zone_id, z.zone_name, z.stops, z.stop_s, z.median_stop_s, z.still_share, z.sessions])}
+          />
+        )
+      }
+    >
+      {stops.state === "loading" && <Loading what="stops" />}
+      {stops.state === "error" && <ErrorBox message={stops.message} retry={retry} />}
+      {stops.state === "missing" && <Empty>Stop analytics are not available on this server.</Empty>}
+      {stops.state === "ok" && !rows.length && <Empty>No cart stood still in this selection.</Empty>}
+      {rows.length > 0 && stops.state === "ok" && (
+        <>
+          <p class="muted small">
+            {stops.data.total_stops} stops of at least {stops.data.min_stop_s} s below {stops.data.stop_speed_mps} m/s.
+          </p>
+          <div class="table-wrap">
+            <table data-testid="stops-table">
+              <thead>
+                <tr>
+                  <th scope="col">Zone</th>
+                  <th scope="col" class="num">Stops</th>
+                  <th scope="col" class="num">Time still</th>
+                  <th scope="col" class="num">Median stop</th>
+                  <th scope="col" class="num">Share of zone time</th>
+                </tr>
+              </thead>
+              <tbody>
+                {rows.slice(0, 10).map((z) => (
+                  <tr key={z.zone_id}>
+                    <td>{z.zone_name}</td>
+                    <td class="num">{z.stops}</td>
+                    <td class="num">{fmtDuration(z.stop_s)}</td>
+                    <td class="num">{fmtDuration(z.median_stop_s)}</td>
+                    <td class="num">{fmtPct(z.still_share)}</td>
+                  </tr>
+                ))}
+              </tbody>
+            </table>
+          </div>
         </>
       )}
     </Panel>

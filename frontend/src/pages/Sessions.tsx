@@ -1,4 +1,6 @@
 import { api, load, type Session } from "../api/client";
+import { can, useAuth } from "../auth";
+import { ClientCsv } from "../components/ExportLinks";
 import { navigate, useLocation } from "../router";
 import { useLoad, useStores } from "../stores";
 import { Empty, ErrorBox, Link, Loading, StatusBadge, fmtDate, fmtDuration, fmtNum } from "../components/ui";
@@ -10,6 +12,7 @@ const SOURCES = ["", "localized", "simulated", "ground_truth"];
 export function SessionsPage() {
   const { query } = useLocation();
   const stores = useStores();
+  const auth = useAuth();
   const storeId = query.get("store_id") ?? "";
   const status = query.get("status") ?? "";
   const source = query.get("source") ?? "";
@@ -46,7 +49,17 @@ export function SessionsPage() {
 
   return (
     <div class="page">
-      <h1>Sessions</h1>
+      <h1>
+        Sessions
+        {can(auth, "export") && sessions.state === "ok" && sessions.data.length > 0 && (
+          <ClientCsv
+            label="this page of sessions"
+            filename="sessions.csv"
+            header={["id", "status", "store_id", "start_ts", "duration_s", "distance_m", "frames", "source"]}
+            rows={sessions.data.slice(0, PAGE).map((x) => [x.id, x.status, x.store_id, x.start_ts, x.duration_s, x.distance_m, x.frames, x.source])}
+          />
+        )}
+      </h1>
       <form class="filters" onSubmit={(e) => e.preventDefault()} aria-label="Session filters">
         <label>
           Store
