@@ -14,6 +14,31 @@ export function loadPlotly(): Promise<PlotlyModule> {
   return plotly;
 }
 
+/** "Open area: fresh produce, entrance, checkouts" → "Open area": long category names squeeze the plot. */
+export function shortLabels(fig: PlotlyFigure): PlotlyFigure {
+  const cut = (v: unknown) => (typeof v === "string" ? v.split(":")[0] : v);
+  const data = fig.data.map((trace) => {
+    const t: Record<string, unknown> = { ...trace };
+    for (const k of ["x", "y"]) if (Array.isArray(t[k])) t[k] = (t[k] as unknown[]).map(cut);
+    const node = t.node as { label?: unknown[] } | undefined;
+    if (node?.label) t.node = { ...node, label: node.label.map(cut) };
+    // sankey links without colours: tint each by its source zone so flows can be followed
+    const link = t.link as { source?: number[]; color?: unknown } | undefined;
+    const colors = (t.node as { color?: unknown[] } | undefined)?.color;
+    if (t.type === "sankey" && link?.source && !link.color && Array.isArray(colors)) {
+      t.link = { ...link, color: link.source.map((i) => withAlpha(String(colors[i] ?? "#888888"), 0.4)) };
+    }
+    return t;
+  });
+  return { ...fig, data };
+}
+
+function withAlpha(hex: string, a: number): string {
+  const m = hex.match(/^#([0-9a-f]{2})([0-9a-f]{2})([0-9a-f]{2})$/i);
+  if (!m) return hex;
+  return `rgba(${parseInt(m[1], 16)},${parseInt(m[2], 16)},${parseInt(m[3], 16)},${a})`;
+}
+
 const BASE_LAYOUT = {
   margin: { l: 48, r: 16, t: 16, b: 40 },
   font: { family: "system-ui, sans-serif", size: 12, color: "#1f2933" },
@@ -38,7 +63,7 @@ export function Plot(props: {
     loadPlotly()
       .then((P) => {
         if (!alive || !ref.current) return;
-        const base = props.server ? { ...BASE_LAYOUT, margin: undefined } : BASE_LAYOUT;
+        const base = props.server ? { ...BASE_LAYOUT, margin: { l: 90, r: 24, t: 56, b: 80 } } : BASE_LAYOUT;
         const layout = { ...base, ...props.figure.layout, height: props.height ?? 320 };
         delete (layout as { width?: number }).width;
         return P.react(ref.current, props.figure.data, layout, {

@@ -6,7 +6,7 @@ import { navigate, useLocation } from "../router";
 import { useLoad, useStores } from "../stores";
 import { FloorPlan } from "../components/FloorPlan";
 import { ClientCsv, ExportLinks } from "../components/ExportLinks";
-import { Plot } from "../components/Plot";
+import { Plot, shortLabels } from "../components/Plot";
 import { OKABE_ITO, VIRIDIS_CSS, VIRIDIS_PLOTLY } from "../components/colors";
 import { Empty, ErrorBox, Loading, Panel, fmtDuration, fmtNum, fmtPct } from "../components/ui";
 
@@ -346,7 +346,7 @@ function TransitionsPanel(props: { af: object; fkey: string; exports: boolean; k
       {fig.state === "loading" && <Loading what="flows" />}
       {fig.state === "error" && <ErrorBox message={fig.message} retry={retry} />}
       {fig.state === "missing" && <Empty>Flow analytics are not available on this server.</Empty>}
-      {fig.state === "ok" && (fig.data.data.length ? <Plot figure={fig.data} label={`Zone-to-zone flows as a ${props.kind}`} height={520} testId="transitions-chart" server /> : <Empty>No movement between zones in this selection.</Empty>)}
+      {fig.state === "ok" && (fig.data.data.length ? <Plot figure={shortLabels(fig.data)} label={`Zone-to-zone flows as a ${props.kind}`} height={520} testId="transitions-chart" server /> : <Empty>No movement between zones in this selection.</Empty>)}
     </Panel>
   );
 }
