@@ -37,7 +37,7 @@ export function App() {
   if (loc.path === "/") return <Redirect to={home + window.location.search} />;
   const nav: [string, string, boolean][] = [
     ["/dashboard", "Dashboard", can(auth, "view")],
-    ["/sessions", "Sessions", can(auth, "view")],
+    ["/sessions", "Sessions", can(auth, "sessions")],
     ["/upload", "Upload", can(auth, "upload")],
     ["/stores", "Stores", can(auth, "view") || can(auth, "setup")],
   ];

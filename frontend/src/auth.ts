@@ -57,14 +57,16 @@ export function useAuth(): Auth {
   return a;
 }
 
-const CAN: Record<string, Role[]> = {
+const CAN: Record<Permission, Role[]> = {
   view: ["admin", "manager", "analyst"],
+  // uploaders follow their own sessions (the API limits the list to them)
+  sessions: ["admin", "manager", "analyst", "uploader"],
   export: ["admin", "analyst"],
   upload: ["admin", "uploader"],
   setup: ["admin"],
 };
 
-export type Permission = "view" | "export" | "upload" | "setup";
+export type Permission = "view" | "sessions" | "export" | "upload" | "setup";
 
 export function can(a: Auth, what: Permission): boolean {
   if (a.state === "disabled") return true;

@@ -33,6 +33,9 @@ def test_roles_shape_the_app(context: BrowserContext, stack: Stack) -> None:
     expect(nav.get_by_role("link", name="Upload")).to_be_visible()
     expect(nav.get_by_role("link", name="Dashboard")).to_have_count(0)
     expect(page.get_by_test_id("dropzone")).to_be_visible()
+    # an uploader follows only their own sessions: none yet, though the store has many
+    nav.get_by_role("link", name="Sessions").click()
+    expect(page.get_by_text("No sessions match.")).to_be_visible()
 
     page.get_by_role("button", name="Sign out").click()
     login(page, stack.url, "manager")

@@ -200,7 +200,7 @@ function SessionBody({ session, store }: { session: Session; store: Store }) {
       <Panel title="Zone timeline" id="timeline-panel" wide>
         <ZoneTimeline t={t} zones={zones} k={k} onSeek={(j) => setI(j)} />
       </Panel>
-      <SessionDwell session={session} />
+      {can(auth, "view") && <SessionDwell session={session} />}
     </>
   );
 }

@@ -223,7 +223,7 @@ export function UploadPage() {
         <Panel title="This visit's uploads" wide>
           <ul class="uploads" aria-live="polite">
             {items.map((it) => (
-              <UploadRow item={it} key={it.key} canView={can(auth, "view")} />
+              <UploadRow item={it} key={it.key} canView={can(auth, "sessions")} />
             ))}
           </ul>
         </Panel>
