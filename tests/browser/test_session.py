@@ -7,7 +7,7 @@ import re
 import pytest
 from playwright.sync_api import Page, expect
 
-from tests.browser.conftest import screenshot
+from tests.browser.conftest import DESKTOP, TABLET, screenshot
 
 pytestmark = pytest.mark.browser
 
@@ -38,6 +38,9 @@ def test_sessions_list_and_playback(page: Page) -> None:
     page.keyboard.press("Home")
     assert marker.get_attribute("transform") == start
     screenshot(page, "session-playback")
+    page.set_viewport_size(TABLET)
+    screenshot(page, "session-tablet")
+    page.set_viewport_size(DESKTOP)
 
     # the 3D scene is started on demand and opens in its own tab
     with page.context.expect_page(timeout=60_000) as popup:

@@ -67,3 +67,13 @@ def test_create_a_store_upload_its_plan_and_draw_a_zone(page: Page, tmp_path: Pa
     assert min(ys) == pytest.approx(5.0, abs=0.3) and max(ys) == pytest.approx(9.5, abs=0.3)
     png = page.request.get(store["floorplan_url"])
     assert png.ok and Image.open(io.BytesIO(png.body())).size == (400, 200)
+
+
+def test_a_new_store_without_sessions_shows_empty_states(page: Page) -> None:
+    page.goto("/dashboard?store_id=corner-shop")
+    if page.get_by_text("There is no store").count():
+        pytest.skip("runs after the setup story that creates corner-shop")
+    expect(page.get_by_text("No session matches these filters.")).to_be_visible(timeout=30_000)
+    expect(page.get_by_text("No dwell in this selection.")).to_be_visible()
+    expect(page.get_by_text("No session in this selection.")).to_be_visible()
+    expect(page.get_by_text("Pick two periods to compare.")).to_be_visible()
