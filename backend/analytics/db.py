@@ -190,11 +190,14 @@ class AnalyticsDB:
         self._write_lock = threading.Lock()
         with self._write_lock:
             self._con.execute("SET TimeZone = 'UTC'")
-            old = self._points_without_derived_columns()
+            old = self._outdated_tables()
             self._con.execute("BEGIN TRANSACTION")
             try:
                 if old:
+                    # Points are the source of truth: keep them, rebuild every other table.
                     self._con.execute("ALTER TABLE points RENAME TO points_v0")
+                    for table in old - {"points"}:
+                        self._con.execute(f"DROP TABLE {table}")
                 for ddl in (POINTS_DDL, SESSIONS_DDL, *DERIVED_DDL):
                     self._con.execute(ddl)
                 if old:
@@ -204,14 +207,30 @@ class AnalyticsDB:
                 self._con.execute("ROLLBACK")
                 raise
 
-    def _points_without_derived_columns(self) -> bool:
-        cols = {
-            r[0]
-            for r in self._con.execute(
-                "SELECT column_name FROM information_schema.columns WHERE table_name = 'points'"
+    def _outdated_tables(self) -> set[str]:
+        """The tables of this file, if any of them differs from this version's schema."""
+
+        def columns(con: duckdb.DuckDBPyConnection) -> dict[str, list[tuple[str, str]]]:
+            rows = con.execute(
+                "SELECT table_name, column_name, data_type FROM information_schema.columns"
+                " WHERE table_schema = 'main' ORDER BY table_name, ordinal_position"
             ).fetchall()
-        }
-        return bool(cols) and "dur_s" not in cols
+            out: dict[str, list[tuple[str, str]]] = {}
+            for table, col, kind in rows:
+                out.setdefault(table, []).append((col, kind))
+            return out
+
+        have = {t: c for t, c in columns(self._con).items() if t in self.session_tables}
+        if "points" not in have:
+            return set()
+        scratch = duckdb.connect()
+        for ddl in (POINTS_DDL, SESSIONS_DDL, *DERIVED_DDL):
+            scratch.execute(ddl)
+        want = columns(scratch)
+        scratch.close()
+        if all(have.get(t) == want[t] for t in want):
+            return set()
+        return set(have)
 
     def _rebuild_from(self, cur: duckdb.DuckDBPyConnection, table: str) -> None:
         """Derive every table again from the points of a file made by an older version."""

@@ -63,6 +63,9 @@ def common_filters(
     weekdays: Annotated[list[int] | None, Query(description="ISO weekdays 1..7")] = None,
     session_ids: Annotated[list[str] | None, Query()] = None,
     sources: Annotated[list[Source] | None, Query()] = None,
+    tz: Annotated[
+        str, Query(max_length=64, description="IANA time zone of days and hours")
+    ] = "UTC",
 ) -> AnalyticsFilters:
     """The filters every analytics route takes, as query parameters."""
     try:
@@ -74,6 +77,7 @@ def common_filters(
             weekdays=weekdays,
             session_ids=session_ids,
             sources=sources,
+            tz=tz,
         )
     except ValidationError as exc:
         raise HTTPException(422, exc.errors(include_url=False, include_context=False)) from exc
@@ -144,7 +148,7 @@ def get_transitions_figure(
 
 @router.get("/occupancy", response_model=OccupancyResult)
 def get_occupancy(f: Filters, geo: Geometry, analytics: Analytics) -> OccupancyResult:
-    """Active sessions, cart-hours and zone dwell by hour of day and weekday (UTC)."""
+    """Active sessions, cart-hours and zone dwell by hour of day and weekday (in `tz`)."""
     return occupancy(analytics, f, geo)
 
 

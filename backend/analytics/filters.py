@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-from datetime import UTC, date, datetime, time, timedelta
+from datetime import date, datetime, time, timedelta
 from typing import Literal
+from zoneinfo import ZoneInfo, ZoneInfoNotFoundError
 
 from pydantic import BaseModel, Field, field_validator
 
@@ -11,15 +12,43 @@ Source = Literal["localized", "simulated", "ground_truth"]
 
 
 class AnalyticsFilters(BaseModel):
-    """Store, UTC date range (inclusive), hours of day, ISO weekdays, sessions and data sources."""
+    """Store, date range (inclusive), hours of day, ISO weekdays, sessions and data sources.
+
+    Days, hours and weekdays are in `tz` (an IANA time zone, default UTC). Time is bucketed
+    by UTC hour at ingest, so in a zone whose offset is not whole hours a bucket counts in the
+    local hour it starts in.
+    """
 
     store_id: str = Field(min_length=1, max_length=64)
-    date_from: date | None = Field(None, description="first UTC day included")
-    date_to: date | None = Field(None, description="last UTC day included")
-    hours: list[int] | None = Field(None, description="UTC hours of day 0..23; empty/None = all")
+    date_from: date | None = Field(None, description="first day included")
+    date_to: date | None = Field(None, description="last day included")
+    hours: list[int] | None = Field(None, description="hours of day 0..23; empty/None = all")
     weekdays: list[int] | None = Field(None, description="ISO weekdays 1=Mon..7=Sun")
     session_ids: list[str] | None = Field(None, max_length=10_000)
     sources: list[Source] | None = Field(None, description="default: every source")
+    tz: str = Field("UTC", max_length=64, description="IANA time zone of days and hours")
+
+    @field_validator("tz")
+    @classmethod
+    def _tz(cls, v: str) -> str:
+        try:
+            ZoneInfo(v)
+        except (ZoneInfoNotFoundError, ValueError) as exc:
+            raise ValueError(f"unknown time zone {v!r}") from exc
+        return v
+
+    @property
+    def has_time_filter(self) -> bool:
+        """Whether days, hours or weekdays cut the data (else every hour of a session counts)."""
+        return bool(
+            self.date_from is not None or self.date_to is not None or self.hours or self.weekdays
+        )
+
+    def local(self, ts_expr: str) -> tuple[str, list[object]]:
+        """A naive-UTC TIMESTAMP expression as local time in `tz` (with its parameters)."""
+        if self.tz in ("UTC", "Etc/UTC"):
+            return ts_expr, []
+        return f"timezone(?, CAST({ts_expr} AS TIMESTAMPTZ))", [self.tz]
 
     @field_validator("hours")
     @classmethod
@@ -49,7 +78,7 @@ class AnalyticsFilters(BaseModel):
         With `time=False` only the store, source and session filters apply.
         """
         p = f"{alias}." if alias else ""
-        ts = f"{p}{ts_col}"
+        ts, ts_params = self.local(f"{p}{ts_col}")
         clauses = [f"{p}store_id = ?"]
         params: list[object] = [self.store_id]
         if self.sources:
@@ -62,18 +91,18 @@ class AnalyticsFilters(BaseModel):
             return "WHERE " + " AND ".join(clauses), params
         if self.date_from is not None:
             clauses.append(f"{ts} >= ?")
-            params.append(_utc_naive(self.date_from))
+            params += [*ts_params, _midnight(self.date_from)]
         if self.date_to is not None:
             clauses.append(f"{ts} < ?")
-            params.append(_utc_naive(self.date_to + timedelta(days=1)))
+            params += [*ts_params, _midnight(self.date_to + timedelta(days=1))]
         if self.hours:
             clauses.append(f"list_contains(?, CAST(hour({ts}) AS INTEGER))")
-            params.append(list(self.hours))
+            params += [list(self.hours), *ts_params]
         if self.weekdays:
             clauses.append(f"list_contains(?, CAST(isodow({ts}) AS INTEGER))")
-            params.append(list(self.weekdays))
+            params += [list(self.weekdays), *ts_params]
         return "WHERE " + " AND ".join(clauses), params
 
 
-def _utc_naive(d: date) -> datetime:
-    return datetime.combine(d, time(0), tzinfo=UTC).replace(tzinfo=None)
+def _midnight(d: date) -> datetime:
+    return datetime.combine(d, time(0))

@@ -53,9 +53,8 @@ def heatmap_cells(
     """(ix, iy, value) for every cell with data, before normalization."""
     where, params = filters.where("hour_ts")
     size = _precomputed_size(cell_m)
-    no_time = filters.date_from is None and filters.date_to is None
-    no_time = no_time and not filters.hours and not filters.weekdays
-    value = _value_expr(metric, unique_sessions, whole_sessions=no_time and size is not None)
+    whole = not filters.has_time_filter and size is not None
+    value = _value_expr(metric, unique_sessions, whole_sessions=whole)
     if size is not None:
         sql = f"SELECT ix, iy, {value} FROM cells {where} AND cell_m = ? GROUP BY ix, iy"
         params = [*params, size]

@@ -1,4 +1,4 @@
-"""Occupancy over time: active sessions, cart-hours and zone dwell by UTC hour and weekday."""
+"""Occupancy over time: active sessions, cart-hours and zone dwell by hour and weekday."""
 
 from __future__ import annotations
 
@@ -12,10 +12,11 @@ def occupancy(
 ) -> OccupancyResult:
     """Sessions active per hour of day and weekday (a session counts once per bucket)."""
     where, params = filters.where("hour_ts")
+    local, tz_params = filters.local("hour_ts")
     sql = f"""
     WITH h AS (
-        SELECT session_id, CAST(hour(hour_ts) AS INTEGER) AS hod,
-            CAST(isodow(hour_ts) AS INTEGER) AS dow, zone_id, seconds
+        SELECT session_id, CAST(hour({local}) AS INTEGER) AS hod,
+            CAST(isodow({local}) AS INTEGER) AS dow, zone_id, seconds
         FROM session_hours {where}
     )
     SELECT 'hour', hod, NULL, count(DISTINCT session_id), sum(seconds),
@@ -30,7 +31,7 @@ def occupancy(
         WHERE zone_id >= 0 GROUP BY zone_id, hod
     """
     with db.cursor() as cur:
-        rows = cur.execute(sql, params).fetchall()
+        rows = cur.execute(sql, [*tz_params, *tz_params, *params]).fetchall()
     by_hour = {r[1]: r for r in rows if r[0] == "hour"}
     by_dow = {r[1]: r for r in rows if r[0] == "dow"}
 

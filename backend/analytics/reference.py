@@ -58,8 +58,10 @@ def session_mask(df: pd.DataFrame, f: AnalyticsFilters) -> pd.Series:
 
 
 def time_mask(ts: pd.Series, f: AnalyticsFilters) -> pd.Series:
-    """Date range (inclusive, UTC days), hours of day and ISO weekdays on naive UTC times."""
+    """Date range (inclusive days), hours of day and ISO weekdays, in f.tz, of naive UTC times."""
     m = pd.Series(True, index=ts.index)
+    if f.tz not in ("UTC", "Etc/UTC"):
+        ts = ts.dt.tz_localize("UTC").dt.tz_convert(f.tz).dt.tz_localize(None)
     if f.date_from is not None:
         m &= ts >= pd.Timestamp(f.date_from)
     if f.date_to is not None:
@@ -187,9 +189,12 @@ def heatmap(
 def occupancy(df: pd.DataFrame, f: AnalyticsFilters) -> dict[str, pd.DataFrame]:
     """Sessions, cart-hours and zone dwell per UTC hour of day and per ISO weekday."""
     d = df[session_mask(df, f) & time_mask(df["hour_ts"], f)]
+    local = d["hour_ts"]
+    if f.tz not in ("UTC", "Etc/UTC"):
+        local = local.dt.tz_localize("UTC").dt.tz_convert(f.tz).dt.tz_localize(None)
     d = d.assign(
-        hod=d["hour_ts"].dt.hour,
-        dow=d["hour_ts"].dt.day_of_week + 1,
+        hod=local.dt.hour,
+        dow=local.dt.day_of_week + 1,
         in_zone=d["dur_s"].where(d["zone_id"] >= 0, 0.0),
     )
     out = {}

@@ -2,8 +2,6 @@
 
 from __future__ import annotations
 
-from collections.abc import Sequence
-
 from pydantic import BaseModel, Field
 
 from backend.analytics.filters import AnalyticsFilters
@@ -184,11 +182,3 @@ class CompareResult(BaseModel):
     a: PeriodSummary
     b: PeriodSummary
     zones: list[CompareRow]
-
-
-def geometry_or_default(zones: Sequence[ZoneInfo], zone_id: int) -> ZoneInfo:
-    """A zone's info, or a placeholder for ids the store spec does not know (old sessions)."""
-    for z in zones:
-        if z.id == zone_id:
-            return z
-    return ZoneInfo(id=zone_id, name=f"zone {zone_id}", department="unknown", color="#999999")

@@ -188,11 +188,3 @@ def write_sessions(table: pa.Table, directory: Path) -> list[tuple[Path, str]]:
         pq.write_table(table.slice(int(a), int(b - a)), path, compression="zstd")
         out.append((path, name))
     return out
-
-
-def session_start(table: pa.Table) -> datetime:
-    """The earliest timestamp of a table (handy for date filters in tests)."""
-    ts = table.column("ts").to_numpy()
-    return datetime.fromtimestamp(
-        int(ts.min().astype("datetime64[us]").astype(np.int64)) / 1e6, UTC
-    )

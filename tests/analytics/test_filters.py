@@ -60,6 +60,24 @@ def test_each_filter_selects_the_sessions_it_names(
     assert visited(week, geometry, hours=[9], weekdays=[1]) == {0}
 
 
+def test_days_and_hours_are_those_of_the_stores_time_zone(
+    week: AnalyticsDB, geometry: StoreGeometry
+) -> None:
+    # Monday 09:00 UTC is 04:00 in New York (EST) and 10:00 in Rome (CET); Monday 17:00 UTC
+    # is Monday 12:00 in New York; Sunday 09:00 UTC is 14:30 in Kolkata.
+    assert visited(week, geometry, hours=[4], tz="America/New_York") == {0}
+    assert visited(week, geometry, hours=[10], tz="Europe/Rome") == {0, 2}
+    assert visited(week, geometry, hours=[9], tz="Europe/Rome") == set()
+    assert visited(week, geometry, weekdays=[1], hours=[12], tz="America/New_York") == {1}
+    sunday = MONDAY.date() + timedelta(days=6)
+    assert visited(week, geometry, date_from=sunday, tz="Asia/Kolkata") == {2}
+    occ = occupancy(week, AnalyticsFilters(store_id=STORE.slug, tz="America/New_York"), geometry)
+    # Sunday 8 March 2026 is the first day of US summer time: 09:00 UTC is 05:00 there.
+    assert [h.key for h in occ.by_hour if h.sessions] == [4, 5, 12]
+    with pytest.raises(ValidationError):
+        AnalyticsFilters(store_id="s", tz="Mars/Olympus")
+
+
 def test_other_stores_and_hostile_values_match_nothing(
     week: AnalyticsDB, geometry: StoreGeometry
 ) -> None:

@@ -170,3 +170,29 @@ def test_a_file_from_the_first_schema_is_upgraded_on_open(
             )
     finally:
         db.close()
+
+
+def test_a_file_whose_derived_tables_changed_is_rebuilt_from_its_points(
+    tmp_path: Path, geometry: StoreGeometry
+) -> None:
+    path = tmp_path / "analytics.duckdb"
+    db = AnalyticsDB(path)
+    parquet = write_parquet_atomic(
+        session_table("s1", [(*zone_centre(4), 30.0), (*zone_centre(5), 30.0)]),
+        tmp_path / "s1.parquet",
+    )
+    db.ingest_session(parquet, "s1")
+    with db.cursor() as cur:  # as if an older version had stored cells without these flags
+        cur.execute("ALTER TABLE cells DROP COLUMN first_entry")
+        cur.execute("DELETE FROM stays")
+    db.close()
+    db = AnalyticsDB(path)
+    try:
+        visited = {z.zone_id: z.visits for z in dwell(db, F, geometry).zones if z.visits}
+        assert visited == {4: 1, 5: 1}
+        with db.cursor() as cur:
+            assert cur.execute(CONSISTENCY_SQL).fetchall()[0][:6] == ("s1", 180, 180, 180, 180, 180)
+            cols = {r[0] for r in cur.execute("DESCRIBE cells").fetchall()}
+        assert "first_entry" in cols
+    finally:
+        db.close()

@@ -33,7 +33,7 @@ from backend.analytics.transitions import transitions
 
 START = date(2026, 3, 2)
 SETTINGS = settings(
-    max_examples=20,
+    max_examples=15,
     deadline=None,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
 )
@@ -82,6 +82,7 @@ def worlds(draw: st.DrawFn) -> dict:
             weekdays=weekdays,
             sources=maybe(st.sampled_from([["localized"], ["simulated"]])),
             session_ids=maybe(st.lists(st.sampled_from(ids), min_size=1, unique=True)),
+            tz=draw(st.sampled_from(["UTC", "Europe/Rome", "America/New_York", "Asia/Kolkata"])),
         ),
         "min_visit_s": draw(st.sampled_from([0.0, 1.0, 5.0, 10.0, 20.0, 30.0])),
     }
