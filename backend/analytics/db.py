@@ -123,7 +123,8 @@ DERIVED_DDL = (
 
 
 READ_SQL = f"""
-SELECT {", ".join(COLUMNS)} FROM read_parquet($files) WHERE list_contains($sessions, session_id)
+SELECT {", ".join(COLUMNS)} FROM read_parquet($files)
+WHERE session_id IN (SELECT unnest($sessions))
 """
 
 DERIVE_SQL = (
