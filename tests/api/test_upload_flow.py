@@ -16,6 +16,7 @@ from backend.db.session import session_scope
 from backend.stores.service import upsert_store
 from backend.stores.spec import StoreSpec
 from tests.conftest import settings_env
+from tests.support.auth import login_admin
 from tests.support.videos import write_video
 
 STORE = {
@@ -57,6 +58,7 @@ def store(settings: Settings) -> str:
 @pytest.fixture
 def client(settings: Settings, store: str):  # type: ignore[no-untyped-def]
     with TestClient(create_app(settings)) as c:
+        c.headers.update(login_admin(c, settings))
         yield c
 
 
@@ -119,6 +121,7 @@ def test_upload_over_the_size_limit_is_refused(
     video = write_video(tmp_path / "big.mp4", frames=60, size=(320, 240))
     assert video.stat().st_size > 10_000
     with TestClient(create_app(small)) as c:
+        c.headers.update(login_admin(c, small))
         r = _upload(c, video)
     assert r.status_code == 413
     assert "upload limit" in r.json()["detail"]
