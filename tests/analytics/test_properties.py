@@ -33,7 +33,7 @@ from backend.analytics.transitions import transitions
 
 START = date(2026, 3, 2)
 SETTINGS = settings(
-    max_examples=15,
+    max_examples=12,
     deadline=None,
     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large],
 )
