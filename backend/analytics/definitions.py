@@ -5,8 +5,7 @@
   Time weights therefore come from `t` differences, never from counting points, so 3 fps
   and 10 fps sessions weigh the same.
 - A *run* is a maximal sequence of consecutive points in one zone; its duration is the sum
-  of its points' durations. Runs are stored once at ingest (`zone_runs`); the visit threshold
-  is applied at query time (see `dwell.py`).
+  of its points' durations (`zone_runs`). Visits are built from runs (`visits.py`).
 - Speed is measured on time bins of `SPEED_BIN_S` (floor(t / bin) per session), which averages
   out localization noise: a bin's speed is the distance between the mean positions of the
   previous and the next non-empty bins divided by the time between their mean times (one-sided
@@ -15,7 +14,8 @@
   enough (query parameter), in the zone of its first point.
 - Heatmap cells at the sizes in `CELL_SIZES_M` are counted once at ingest per session and
   UTC hour (`cells`): seconds, points and entries (points whose previous point was in another cell).
-- Hours of day and weekdays are UTC; a run belongs to the hour it starts in.
+- Time filters (days, hours, weekdays in the filter's time zone) apply to a visit's or a
+  stop's start, and to the UTC hour bucket of points, cells and occupancy.
 """
 
 MAX_POINT_GAP_S = 2.0

@@ -1,6 +1,6 @@
 """Stops per zone: the cart standing still (the thesis' stop/moving behaviour) long enough.
 
-Still runs are stored at ingest (see `db.py` for the smoothed-speed rule); a stop is a still run
+Still runs are stored at ingest (the binned-speed rule is in `definitions.py`); a stop is a still run
 of at least `min_stop_s`, attributed to the zone of its first point.
 """
 
