@@ -14,7 +14,7 @@ from fastapi.testclient import TestClient
 
 from backend.api.security import PUBLIC, authorize, policy_for
 from backend.core.settings import Settings
-from tests.accounts.helpers import STORE_ID, admin_bearer, api, bearer
+from tests.accounts.helpers import PASSWORDS, STORE_ID, admin_bearer, api, bearer
 from tests.support.videos import write_video
 
 ROLES = ("admin", "manager", "analyst", "uploader")
@@ -220,3 +220,23 @@ def test_a_route_missing_from_the_policy_is_admin_only(
             r = client.post("/api/new-feature", headers=bearer(client, admin, role))
             assert r.status_code == 403, role
         assert client.post("/api/new-feature").status_code == 401
+
+
+def test_every_unsafe_route_needs_the_csrf_header_with_a_cookie(world: dict[str, Any]) -> None:
+    client: TestClient = world["client"]
+    own = world["uploads"]["uploader"]
+    r = client.post("/api/auth/login", json={"username": "admin", "password": PASSWORDS["admin"]})
+    assert r.status_code == 200
+    csrf = r.json()["csrf_token"]
+    unsafe = [(m, p) for m, p, _ in _operations(client) if m != "GET"]
+    assert len(unsafe) >= 8
+    for method, path in unsafe:
+        if (method, path) in PUBLIC_ROUTES:
+            continue
+        url = _fill(path, own, world["users"])
+        bare = client.request(method, url)
+        assert bare.status_code == 403, (method, path, bare.status_code)
+        assert bare.json()["detail"] == "CSRF token missing or wrong"
+        if path != "/api/auth/logout":
+            with_header = client.request(method, url, headers={"X-CSRF-Token": csrf})
+            assert with_header.status_code != 403, (method, path, with_header.text[:200])
