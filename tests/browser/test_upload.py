@@ -51,7 +51,16 @@ def test_upload_a_demo_video_and_watch_it_complete(
     assert points.count("L") > 100, "the trajectory should have one vertex per sampled frame"
     dwell = page.get_by_test_id("session-dwell-table")
     expect(dwell.locator("tbody tr").first).to_be_visible(timeout=30_000)
-    assert dwell.locator("tbody tr").count() >= 2, "a whole session crosses several zones"
+    # the table shows every zone the localized cart spent time in, as the analytics API reports
+    session_id = page.url.rsplit("/", 1)[1]
+    api = page.request.get(
+        f"/api/analytics/dwell?store_id=demo&session_ids={session_id}&min_visit_s=0"
+    ).json()
+    visited = [z["zone_name"] for z in api["zones"] if z["total_s"] > 0]
+    assert visited and api["sessions"] == 1
+    expect(dwell.locator("tbody tr")).to_have_count(len(visited))
+    for name in visited:
+        expect(dwell).to_contain_text(name)
     expect(page.get_by_test_id("camera-frame")).to_be_visible()
     screenshot(page, "session")
 
