@@ -19,6 +19,8 @@ _DUMMY_HASH = hash_password("not-a-real-password-for-timing")
 
 
 def get_user_by_name(db: Session, username: str) -> User | None:
+    if "\x00" in username:
+        return None  # PostgreSQL text cannot hold NUL, and no username does
     return db.execute(select(User).where(User.username == username)).scalar_one_or_none()
 
 
@@ -31,7 +33,7 @@ def check_password_rules(password: str) -> None:
 
 def create_user(db: Session, *, username: str, password: str, role: Role) -> User:
     """Add a user; ValueError if the name is invalid or taken, or the password too short."""
-    if not USERNAME_RE.match(username):
+    if not USERNAME_RE.fullmatch(username):
         raise ValueError(
             "a username is 1-80 letters, digits or . _ @ - and starts with a letter or digit"
         )

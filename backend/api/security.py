@@ -25,8 +25,8 @@ SESSION_COOKIE = "egocart_session"
 CSRF_COOKIE = "egocart_csrf"
 CSRF_HEADER = "X-CSRF-Token"
 UNSAFE = frozenset({"POST", "PUT", "PATCH", "DELETE"})
-# The largest id SQLite and PostgreSQL BIGINT hold; larger numbers overflow the driver (a 500).
-MAX_DB_INT = 2**63 - 1
+# The largest integer id column value (PostgreSQL INTEGER); larger ones overflow the driver.
+MAX_DB_INT = 2**31 - 1
 
 
 class Access(enum.Enum):
@@ -160,8 +160,16 @@ def _owner_of(db: Session, request: Request) -> tuple[str, int | None] | None:
     return None
 
 
+def _refuse_nul(request: Request) -> None:
+    """No real value holds a NUL character, and PostgreSQL cannot store one in text (a 500)."""
+    values = [*request.path_params.values(), *request.query_params.values()]
+    if any("\x00" in str(v) for v in values):
+        raise HTTPException(422, "parameters may not contain NUL characters")
+
+
 def authorize(request: Request, db: DbSession) -> None:
     """Sign-in, CSRF and role check for the matched route; sets request.state.user(_id)."""
+    _refuse_nul(request)
     route = request.scope.get("route")
     template = getattr(route, "path", request.url.path)
     rule = policy_for(request.method, template)

@@ -23,7 +23,7 @@ from backend.core.settings import Settings
 from backend.db.migrate import upgrade
 from backend.db.session import session_scope
 from backend.videos.service import accept_local_file
-from tests.accounts.helpers import STORE_ID, admin_bearer, api, bearer, make_store
+from tests.accounts.helpers import STORE_ID, admin_bearer, api, bearer, make_store, make_users
 from tests.conftest import make_settings
 from tests.support.videos import write_video
 
@@ -31,11 +31,12 @@ from tests.support.videos import write_video
 EXAMPLES = 25
 
 
-@pytest.fixture
-def fuzz_settings(tmp_path: Path) -> Settings:
+@pytest.fixture(params=["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)])
+def fuzz_settings(request: pytest.FixtureRequest, tmp_path: Path) -> Settings:
     """A store with one uploaded video (its job and session) for the fuzzer to find."""
     root = tmp_path
-    s = make_settings(root / "data")
+    url = request.getfixturevalue("pg_url") if request.param == "postgres" else ""
+    s = make_settings(root / "data", url)
     upgrade(s.sqlalchemy_url)
     make_store(s)
     with session_scope(s.sqlalchemy_url) as db:
@@ -107,16 +108,32 @@ def test_no_operation_answers_with_a_server_error(fuzz_settings: Settings) -> No
     assert statuses[200] + statuses[201] + statuses[204] > 0
 
 
-def test_ids_too_large_for_the_database_are_refused_not_crashed(
-    settings: Settings, users: dict[str, int]
-) -> None:
-    """Found by the fuzzer: a 20-digit id overflowed the SQLite driver (500)."""
+@pytest.fixture(params=["sqlite", pytest.param("postgres", marks=pytest.mark.postgres)])
+def any_db(request: pytest.FixtureRequest, tmp_path: Path) -> Settings:
+    url = request.getfixturevalue("pg_url") if request.param == "postgres" else ""
+    s = make_settings(tmp_path / "data", url)
+    upgrade(s.sqlalchemy_url)
+    make_users(s)
+    make_store(s)
+    return s
+
+
+def test_inputs_the_database_cannot_hold_are_refused_not_crashed(any_db: Settings) -> None:
+    """Found by the fuzzer: 20-digit ids overflowed the driver, NUL characters broke PostgreSQL."""
     huge = "99999999999999999999"
-    with api(settings) as client:
+    with api(any_db) as client:
         admin = admin_bearer(client)
         uploader = bearer(client, admin, "uploader")
         for headers in (admin, uploader):
-            assert client.get(f"/api/jobs/{huge}", headers=headers).status_code == 422
-            assert client.post(f"/api/jobs/{huge}/cancel", headers=headers).status_code == 422
+            for id_ in (huge, str(2**31)):
+                assert client.get(f"/api/jobs/{id_}", headers=headers).status_code == 422
+                assert client.post(f"/api/jobs/{id_}/cancel", headers=headers).status_code == 422
         assert client.patch(f"/api/users/{huge}", json={}, headers=admin).status_code == 422
         assert client.get(f"/api/sessions?offset={huge}", headers=admin).status_code == 422
+        nul = client.get("/api/analytics/dwell", params={"store_id": "corner\x00"}, headers=admin)
+        assert nul.status_code == 422 and "NUL" in nul.json()["detail"]
+        assert client.get("/api/sessions/a%00b", headers=uploader).status_code == 422
+        login = client.post("/api/auth/login", json={"username": "ad\x00min", "password": "x" * 8})
+        assert login.status_code == 401
+        token = client.post("/api/auth/tokens", json={"username": "a\x00"}, headers=admin)
+        assert token.status_code == 404
