@@ -240,3 +240,24 @@ def test_demo_accounts_exist_and_each_has_its_role(settings: Settings) -> None:
             login(c, username, password)
             assert c.get("/api/auth/me").json()["role"] == role
             c.cookies.clear()
+
+
+def test_sessions_and_tokens_expire(settings: Settings, users: dict[str, int]) -> None:
+    import time
+
+    short = settings.model_copy(update={"session_hours": 1.5 / 3600})
+    with api(short) as c:
+        admin = admin_bearer(c)
+        r = c.post(
+            "/api/auth/tokens", json={"username": "analyst", "days": 1.5 / 86400}, headers=admin
+        )
+        analyst = {"Authorization": f"Bearer {r.json()['token']}"}
+        login(c, "manager")
+        cookie = c.cookies["egocart_session"]
+        assert c.get("/api/auth/me").status_code == 200
+        assert c.get("/api/auth/me", headers=analyst).status_code == 200
+        time.sleep(2.0)
+        # The server refuses it, not just the browser forgetting it.
+        c.cookies.set("egocart_session", cookie)
+        assert c.get("/api/auth/me").status_code == 401
+        assert c.get("/api/auth/me", headers=analyst).status_code == 401
