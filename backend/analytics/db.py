@@ -19,8 +19,7 @@ from backend.analytics.definitions import (
     SPEED_BIN_S,
     STOP_SPEED_MPS,
 )
-from backend.analytics.ingest import derive_points
-from backend.analytics.visits import INGEST_SQL as STAYS_INGEST_SQL
+from backend.analytics.ingest import derive_points, derive_tables
 from backend.analytics.visits import STAYS_DDL
 from backend.trajectories.schema import COLUMNS
 
@@ -127,57 +126,15 @@ SELECT {", ".join(COLUMNS)} FROM read_parquet($files)
 WHERE session_id IN (SELECT unnest($sessions))
 """
 
-DERIVE_SQL = (
-    """
-    INSERT INTO points SELECT session_id, store_id, frame_index, t, ts, x, y, u, v, heading_deg,
-        zone_id, zone_confidence, position_sigma_m, source, dur_s, speed_mps, hour_ts
-    FROM _stage
-    """,
-    """
-    INSERT INTO ingested_sessions (session_id, store_id, source, start_ts, end_ts, duration_s,
-        n_points)
-    SELECT session_id, any_value(store_id), any_value(source), min(ts), max(ts),
-        max(t) - min(t), count(*)
-    FROM _stage GROUP BY session_id
-    """,
-    """
-    INSERT INTO zone_runs
-    SELECT session_id, any_value(store_id), any_value(source), zone_run, any_value(zone_id),
-        min(t), max(t) + arg_max(dur_s, t), timezone('UTC', min(ts)), sum(dur_s), count(*)
-    FROM _stage GROUP BY session_id, zone_run
-    """,
-    STAYS_INGEST_SQL,
-    """
-    INSERT INTO still_runs
-    SELECT session_id, any_value(store_id), any_value(source), still_run, arg_min(zone_id, t),
-        min(t), timezone('UTC', min(ts)), sum(dur_s), avg(CAST(x AS DOUBLE)), avg(CAST(y AS DOUBLE))
-    FROM _stage WHERE still GROUP BY session_id, still_run
-    """,
-    *(
-        # first_seen / first_entry mark the session's first hour in (or into) the cell, so
-        # "one per session" maps without time filters are a plain sum (see heatmap.py).
-        f"""
-        INSERT INTO cells
-        SELECT *, row_number() OVER w = 1,
-            coalesce(hour_ts = min(CASE WHEN entries > 0 THEN hour_ts END) OVER w, false)
-        FROM (
-            SELECT session_id, any_value(store_id) AS store_id, any_value(source) AS source,
-                hour_ts, {s!r} AS cell_m, ix{k} AS ix, iy{k} AS iy, sum(dur_s) AS seconds,
-                count(*) AS n_points, sum(enter{k}) AS entries
-            FROM _stage GROUP BY session_id, hour_ts, ix{k}, iy{k}
-        )
-        WINDOW w AS (PARTITION BY session_id, ix, iy ORDER BY hour_ts
-            ROWS BETWEEN UNBOUNDED PRECEDING AND UNBOUNDED FOLLOWING)
-        """
-        for k, s in enumerate(CELL_SIZES_M)
-    ),
-    """
-    INSERT INTO session_hours
-    SELECT session_id, any_value(store_id), any_value(source), hour_ts, zone_id, sum(dur_s),
-        sum(CASE WHEN still THEN dur_s ELSE 0.0 END), count(*)
-    FROM _stage GROUP BY session_id, hour_ts, zone_id
-    """,
-)
+POINTS_INSERT_SQL = """
+INSERT INTO points SELECT session_id, store_id, frame_index, t, ts, x, y, u, v, heading_deg,
+    zone_id, zone_confidence, position_sigma_m, source, dur_s, speed_mps, hour_ts
+FROM _stage
+"""
+
+# Derived tables come from `ingest.derive_tables` (numpy segment reductions over the sorted
+# points) and are inserted as Arrow tables, in this order.
+DERIVED_TABLES = ("ingested_sessions", "zone_runs", "stays", "still_runs", "cells", "session_hours")
 
 
 class AnalyticsDB:
@@ -284,17 +241,31 @@ class AnalyticsDB:
         self, cur: duckdb.DuckDBPyConnection, raw: pa.Table, sessions: list[str], origin: str
     ) -> int:
         """Insert the points of `sessions` and every derived row (inside the caller's transaction)."""
+        if raw.num_rows == 0:
+            raise ValueError(f"{origin} holds no points for session {sessions[0]}")
         stage = derive_points(raw)
+        derived = derive_tables(stage)
+        got = derived["ingested_sessions"]
+        counts = dict(
+            zip(
+                got.column("session_id").to_pylist(),
+                got.column("n_points").to_pylist(),
+                strict=True,
+            )
+        )
+        missing = [s for s in sessions if s not in counts]
+        if missing:
+            raise ValueError(f"{origin} holds no points for session {missing[0]}")
         cur.register("_stage", stage)
         try:
-            counts = dict(
-                cur.execute("SELECT session_id, count(*) FROM _stage GROUP BY ALL").fetchall()
-            )
-            missing = [s for s in sessions if s not in counts]
-            if missing:
-                raise ValueError(f"{origin} holds no points for session {missing[0]}")
-            for sql in DERIVE_SQL:
-                cur.execute(sql)
+            cur.execute(POINTS_INSERT_SQL)
+            for name in DERIVED_TABLES:
+                cur.register("_derived", derived[name])
+                try:
+                    cols = ", ".join(derived[name].column_names)
+                    cur.execute(f"INSERT INTO {name} ({cols}) SELECT {cols} FROM _derived")
+                finally:
+                    cur.unregister("_derived")
             for hook in self.ingest_hooks:
                 for sid in sessions:
                     hook(cur, sid)
