@@ -15,6 +15,7 @@ from fastapi.staticfiles import StaticFiles
 
 from backend.analytics.db import AnalyticsDB
 from backend.api.security import authorize
+from backend.core.faults import crash_point
 from backend.core.settings import REPO_ROOT, Settings, get_settings
 from backend.scenes.service import SceneManager
 from backend.sessions.service import ingest_written_sessions
@@ -85,7 +86,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         settings.ensure_dirs()
+        _discard_interrupted_uploads(settings)
         analytics = AnalyticsDB(settings.duckdb_path)
+        if settings.fault_at == "ingest":
+            analytics.ingest_hooks = (lambda _cur, _sid: crash_point("ingest", "ingest"),)
         app.state.analytics = analytics
         loop = IngestLoop(settings, analytics)
         app.state.ingest = loop
@@ -118,6 +122,13 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.include_router(router, dependencies=[Depends(authorize)])
     _mount_frontend(app, FRONTEND_DIST)
     return app
+
+
+def _discard_interrupted_uploads(settings: Settings) -> None:
+    """Uploads cut off by a crash leave temp files; this process is their only writer."""
+    for part in settings.uploads_tmp_dir.glob("*.part"):
+        log.info("removing interrupted upload %s", part.name)
+        part.unlink(missing_ok=True)
 
 
 def _mount_frontend(app: FastAPI, dist: Path) -> None:

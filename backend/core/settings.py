@@ -59,7 +59,12 @@ class Settings(BaseSettings):
     )
     login_rate_per_minute: int = Field(5, ge=1, description="Login attempts per user and IP")
     ingest_poll_seconds: float = Field(1.0, gt=0)
-    scene_bind_host: str = Field("127.0.0.1", description="Where 3D viewers listen (0.0.0.0 in containers)")
+    fault_at: str = Field(
+        "", description="Crash tests only: SIGKILL at this stage (see core/faults.py)"
+    )
+    scene_bind_host: str = Field(
+        "127.0.0.1", description="Where 3D viewers listen (0.0.0.0 in containers)"
+    )
 
     @field_validator("data_dir", mode="after")
     @classmethod

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
 
+from backend.core.faults import crash_point
 from backend.db.session import session_scope
 from backend.modelversions.service import get_active_model_version
 from backend.sessions.models import CartSession, SessionStatus
@@ -105,6 +107,7 @@ def run(ctx: JobContext) -> None:
     ctx.progress(97, "write", force=True)
     table = _complete(table, session_id=sid, store_id=store_id, start_ts=start_ts)
     out = write_parquet_atomic(table, settings.trajectories_dir / f"{sid}.parquet")
+    crash_point(settings.fault_at, "written", pid=os.getppid())
     summary = {**_summary(table), **frames}
     with session_scope(url) as db:
         session = db.get(CartSession, sid)
