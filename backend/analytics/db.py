@@ -226,6 +226,10 @@ class AnalyticsDB:
         files = sorted({str(p) for p, _ in items})
         sessions = sorted({s for _, s in items})
         with self._write_lock, self.cursor() as cur:
+            # Only this cursor: rows need no order (every view sorts or groups), and without it
+            # DuckDB writes the inserted row groups in parallel and skips most of the checkpoint
+            # work (measured: 0.5 of 2.0 CPU-s per million points).
+            cur.execute("SET SESSION preserve_insertion_order = false")
             cur.execute("BEGIN TRANSACTION")
             try:
                 self._delete(cur, sessions)

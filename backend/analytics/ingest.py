@@ -182,8 +182,11 @@ def derive_tables(stage: pa.Table) -> dict[str, pa.Table]:
     sess_of_row = np.cumsum(new_session) - 1  # 0..n_sessions-1 for each point
 
     def per(seg_sess: np.ndarray) -> tuple[pa.Array, pa.Array, pa.Array]:
-        idx = pa.array(seg_sess)
-        return sid_col.take(idx), store_col.take(idx), source_col.take(idx)
+        # Dictionary arrays over the per-session values: no string copies per row.
+        idx = pa.array(seg_sess.astype(np.int32, copy=False))
+        return tuple(  # type: ignore[return-value]
+            pa.DictionaryArray.from_arrays(idx, col) for col in (sid_col, store_col, source_col)
+        )
 
     out: dict[str, pa.Table] = {}
     counts = np.diff(np.append(s_starts, n))
