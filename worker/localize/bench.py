@@ -281,7 +281,7 @@ def bench_localization(
             runs, counts = np.unique(frames.run, return_counts=True)
             take = runs[: max(1, int(np.searchsorted(np.cumsum(counts), max_frames, side="right")))]
             frames = frames.subset(np.nonzero(np.isin(frames.run, take))[0])
-        rows, n = evaluate_condition(loc, frames, dt)
+        rows, n = evaluate_condition(loc, frames, frames.step_seconds(dt))
         tab = Table(
             title=f"{cond}: {n} frames, {len(np.unique(frames.run))} runs (Table 6.2 style)"
         )

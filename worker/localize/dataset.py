@@ -25,6 +25,15 @@ class FrameSet:
     run: np.ndarray  # [N] int, frames of one continuous 3 fps run share an id, in order
     paths: list[Path] = field(default_factory=list)
     images: list[np.ndarray] | None = None  # BGR, when frames come from a video
+    t: np.ndarray | None = None  # seconds within the run, when known
+
+    def step_seconds(self, default: float = 1 / 3) -> float:
+        """Typical time between consecutive frames of a run."""
+        if self.t is None or len(self.t) < 2:
+            return default
+        d = np.diff(self.t)[np.diff(self.run) == 0]
+        d = d[d > 0]
+        return float(np.median(d)) if len(d) else default
 
     def __len__(self) -> int:
         return len(self.xy)
@@ -46,6 +55,7 @@ class FrameSet:
             run=self.run[idx],
             paths=[self.paths[i] for i in idx] if self.paths else [],
             images=[self.images[i] for i in idx] if self.images is not None else None,
+            t=self.t[idx] if self.t is not None else None,
         )
 
 
@@ -57,18 +67,23 @@ def infer_runs(xy: np.ndarray) -> np.ndarray:
     return np.concatenate([[0], np.cumsum(step > RUN_BREAK_M)]).astype(np.int64)
 
 
-def _read_runs_file(txt: Path, n: int) -> np.ndarray | None:
-    """Run ids from a `runs.csv` beside the split file (columns: line index, run id), if present."""
-    f = txt.parent / "runs.csv"
+def _read_frames_parquet(txt: Path, n: int) -> tuple[np.ndarray, np.ndarray] | None:
+    """Run ids and times from the demo store's `frames.parquet` beside the split file, if present."""
+    f = txt.parent / "frames.parquet"
     if not f.exists():
         return None
-    ids = np.full(n, -1, np.int64)
-    with open(f, newline="") as fh:
-        for row in csv.DictReader(fh):
-            i = int(row.get("index", row.get("frame", -1)))
-            if 0 <= i < n:
-                ids[i] = int(row["run"])
-    return ids if (ids >= 0).all() else None
+    import pyarrow.parquet as pq
+
+    tab = pq.read_table(f, columns=["line", "run_id", "t"]).to_pandas()
+    if len(tab) != n:
+        return None
+    tab = tab.sort_values("line")
+    # run_id may be a name ("train-00"); number the runs in order of appearance.
+    _, first, inv = np.unique(
+        tab["run_id"].astype(str).to_numpy(), return_index=True, return_inverse=True
+    )
+    rank = np.argsort(np.argsort(first))
+    return rank[inv].astype(np.int64), tab["t"].to_numpy(np.float64)
 
 
 def load_egocart_split(txt: Path, n_zones: int | None = None) -> FrameSet:
@@ -93,10 +108,13 @@ def load_egocart_split(txt: Path, n_zones: int | None = None) -> FrameSet:
     # The published EgoCart labels count classes from 1; store zones count from 0.
     if n_zones is not None and zone.min() >= 1 and zone.max() == n_zones:
         zone = zone - 1
-    runs = _read_runs_file(txt, len(a))
-    if runs is None:
-        runs = infer_runs(a[:, :2])
-    return FrameSet(xy=a[:, :2], uv=uv, zone=zone, run=runs, paths=paths)
+    meta = _read_frames_parquet(txt, len(a))
+    if meta is None:
+        # EgoCart's own files list frames run by run at 3 fps.
+        runs, t = infer_runs(a[:, :2]), None
+    else:
+        runs, t = meta
+    return FrameSet(xy=a[:, :2], uv=uv, zone=zone, run=runs, paths=paths, t=t)
 
 
 def find_split(data: Path, name: str) -> Path:
@@ -107,15 +125,6 @@ def find_split(data: Path, name: str) -> Path:
     raise LocalizationError(
         f"no {name}.txt under {data} (expected {data / name / (name + '.txt')})"
     )
-
-
-def sample_indices(n_frames: int, video_fps: float, sample_fps: float) -> np.ndarray:
-    """Source frame indices sampled at sample_fps (first frame of each 1/sample_fps slot)."""
-    if video_fps <= 0 or sample_fps >= video_fps:
-        return np.arange(n_frames)
-    slot = np.floor(np.arange(n_frames) / video_fps * sample_fps + 1e-9).astype(np.int64)
-    keep = np.concatenate([[True], slot[1:] != slot[:-1]]) if n_frames else np.zeros(0, bool)
-    return np.nonzero(keep)[0]
 
 
 def load_video_poses(video: Path, poses_csv: Path, sample_fps: float, zone_of=None) -> FrameSet:  # type: ignore[no-untyped-def]
@@ -158,5 +167,10 @@ def load_video_poses(video: Path, poses_csv: Path, sample_fps: float, zone_of=No
         raise LocalizationError(f"{poses_csv}: no zone_id column and no store to derive zones from")
     images = [decoded.frames[i] for i in keep]
     return FrameSet(
-        xy=xy[rows_i], uv=uv[rows_i], zone=zone, run=infer_runs(xy[rows_i]), images=images
+        xy=xy[rows_i],
+        uv=uv[rows_i],
+        zone=zone,
+        run=np.zeros(len(rows_i), np.int64),
+        images=images,
+        t=decoded.t[keep],
     )

@@ -13,12 +13,25 @@ from torch import nn
 class PoseZoneHead(nn.Module):
     """MLP from pooled backbone features to position (2), heading (2, unit length), zone logits."""
 
-    def __init__(self, in_dim: int, n_zones: int, hidden: int = 512, dropout: float = 0.2) -> None:
+    proj_mean: torch.Tensor
+    proj: torch.Tensor
+
+    def __init__(
+        self,
+        in_dim: int,
+        n_zones: int,
+        hidden: int = 256,
+        dropout: float = 0.2,
+        proj_dim: int = 256,
+    ) -> None:
         super().__init__()
-        self.in_dim, self.n_zones, self.hidden = in_dim, n_zones, hidden
-        self.norm = nn.LayerNorm(in_dim)
+        self.in_dim, self.n_zones, self.hidden, self.proj_dim = in_dim, n_zones, hidden, proj_dim
+        # A fixed PCA projection (set by `fit_projection`) keeps head training cheap on 2 cores.
+        self.register_buffer("proj_mean", torch.zeros(in_dim))
+        self.register_buffer("proj", torch.eye(in_dim, proj_dim))
+        self.norm = nn.LayerNorm(proj_dim)
         self.trunk = nn.Sequential(
-            nn.Dropout(dropout), nn.Linear(in_dim, hidden), nn.ReLU(), nn.Dropout(dropout / 2)
+            nn.Dropout(dropout), nn.Linear(proj_dim, hidden), nn.ReLU(), nn.Dropout(dropout / 2)
         )
         self.position = nn.Linear(hidden, 2)
         self.heading = nn.Linear(hidden, 2)
@@ -27,8 +40,25 @@ class PoseZoneHead(nn.Module):
         self.s_p = nn.Parameter(torch.zeros(()))
         self.s_o = nn.Parameter(torch.zeros(()))
 
+    def fit_projection(self, feats: torch.Tensor, seed: int = 0) -> None:
+        """PCA of (a sample of) training features to proj_dim components, whitened."""
+        gen = torch.Generator().manual_seed(seed)
+        sample = feats[torch.randperm(len(feats), generator=gen)[:4000]].float()
+        mean = sample.mean(0)
+        q = min(self.proj_dim, sample.shape[0] - 1, sample.shape[1])
+        torch.manual_seed(seed)
+        _, s, v = torch.pca_lowrank(sample - mean, q=q, center=False, niter=3)
+        std = s / max(1.0, (len(sample) - 1) ** 0.5)
+        proj = torch.zeros(self.in_dim, self.proj_dim)
+        proj[:, :q] = v[:, :q] / torch.clamp(std[:q], min=1e-6)
+        self.proj_mean.copy_(mean)
+        self.proj.copy_(proj)
+
+    def project(self, feats: torch.Tensor) -> torch.Tensor:
+        return (feats - self.proj_mean) @ self.proj
+
     def forward(self, feats: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
-        h = self.trunk(self.norm(feats))
+        h = self.trunk(self.norm(self.project(feats)))
         heading = F.normalize(self.heading(h), dim=1, eps=1e-6)
         return self.position(h), heading, self.zone(h)
 
@@ -85,12 +115,18 @@ class PoseModel:
             "in_dim": self.head.in_dim,
             "n_zones": self.head.n_zones,
             "hidden": self.head.hidden,
+            "proj_dim": self.head.proj_dim,
             "pos_mean": self.pos_mean.tolist(),
             "pos_scale": self.pos_scale,
         }
 
     @classmethod
     def from_state(cls, state: dict[str, object]) -> PoseModel:
-        head = PoseZoneHead(int(state["in_dim"]), int(state["n_zones"]), int(state["hidden"]))  # type: ignore[call-overload]
+        head = PoseZoneHead(
+            int(state["in_dim"]),  # type: ignore[call-overload]
+            int(state["n_zones"]),  # type: ignore[call-overload]
+            int(state["hidden"]),  # type: ignore[call-overload]
+            proj_dim=int(state.get("proj_dim", 256)),  # type: ignore[call-overload]
+        )
         head.load_state_dict(state["head"])  # type: ignore[arg-type]
         return cls(head, np.asarray(state["pos_mean"], np.float32), float(state["pos_scale"]))  # type: ignore[arg-type]

@@ -104,7 +104,9 @@ class SequenceSmoother:
             cx = speeds[:, None, None] * d[0]
             cy = speeds[:, None, None] * d[1]
             fwd = torch.exp(-((dx - cx) ** 2 + (dy - cy) ** 2) / (2 * sigma**2)).mean(0)
+            fwd = torch.where(fwd < 1e-12, 0.0, fwd)
             iso = torch.exp(-(dx**2 + dy**2) / (2 * max(step / 2, sigma) ** 2))
+            iso = torch.where(iso < 1e-12, 0.0, iso)
             k = 0.8 * fwd / fwd.sum() + 0.2 * iso / iso.sum()
             ks.append(k)
         kern = torch.stack(ks)[:, None]  # K(d) indexed [dy, dx]
@@ -148,7 +150,8 @@ class SequenceSmoother:
         d2 = (self.gx[None] - xy_t[:, 0, None, None]) ** 2 + (
             self.gy[None] - xy_t[:, 1, None, None]
         ) ** 2
-        g = torch.exp(-d2 / (2 * sig[:, None, None] ** 2))  # [M, ny, nx]
+        # Clamped so far cells get ~1e-22, never denormal floats (which make every op ~10x slower).
+        g = torch.exp(torch.clamp(-d2 / (2 * sig[:, None, None] ** 2), min=-50.0))  # [M, ny, nx]
         cos = uv_t @ self.dirs.T / torch.clamp(uv_t.norm(dim=1, keepdim=True), min=1e-6)
         vm = torch.exp(kap[:, None] * (cos - 1))  # [M, H]
         e = ((w[:, None] * vm).T @ g.reshape(len(w), -1)).reshape(-1, *g.shape[1:]) + p.floor

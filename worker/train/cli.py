@@ -147,7 +147,9 @@ def train(
     console.print(
         f"training [bold]{store_id}[/] on {len(frames)} frames ({len(set(frames.run.tolist()))} runs) -> {out}"
     )
-    cfg = TrainConfig(epochs=epochs, augment_copies=augment_copies)
+    cfg = TrainConfig(
+        epochs=epochs, augment_copies=augment_copies, cache_dir=get_settings().data_dir / "cache"
+    )
     with Progress(
         TextColumn("{task.description:<9}"),
         BarColumn(),

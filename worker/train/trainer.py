@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -38,16 +39,32 @@ class TrainConfig:
     augment_copies: int = 2
     batch_size: int = 256
     lr: float = 2e-3
-    hidden: int = 512
+    hidden: int = 256
+    proj_dim: int = 256
+    min_steps: int = 1500
     input_hw: tuple[int, int] = DEFAULT_INPUT_HW
     grid_res_m: float = 0.5
     val_block: int = 30  # frames per validation block (10 s at 3 fps)
     val_every: int = 8  # every 8th block of each run is held out for calibration
     seed: int = 0
+    cache_dir: Path | None = None  # frozen-backbone features are cached here across runs
 
 
 def _noop(stage: str, frac: float) -> None:
     pass
+
+
+def _cache_path(cfg: TrainConfig, frames: FrameSet) -> Path | None:
+    """A cache file keyed by the frames (paths, poses) and the feature settings."""
+    if cfg.cache_dir is None or not frames.paths:
+        return None
+    h = hashlib.sha256()
+    for p in frames.paths:
+        st = p.stat()
+        h.update(f"{p}|{st.st_size}|{st.st_mtime_ns}".encode())
+    h.update(frames.xy.tobytes())
+    h.update(f"{cfg.input_hw}|{cfg.augment_copies}|{cfg.seed}|{FEATURE_DIM}|v1".encode())
+    return Path(cfg.cache_dir) / f"features-{h.hexdigest()[:20]}.npz"
 
 
 def validation_split(frames: FrameSet, block: int, every: int) -> tuple[np.ndarray, np.ndarray]:
@@ -107,23 +124,35 @@ def fit_heads(
     p = torch.from_numpy(((xy - pos_mean) / pos_scale).astype(np.float32))
     o = torch.from_numpy(uv.astype(np.float32))
     z = torch.from_numpy(zone.astype(np.int64))
-    head = PoseZoneHead(x.shape[1], n_zones, cfg.hidden)
+    head = PoseZoneHead(x.shape[1], n_zones, cfg.hidden, proj_dim=cfg.proj_dim)
+    head.fit_projection(x, cfg.seed)
+    # Project once: the heads then train on proj_dim-wide inputs, 20x cheaper than raw features.
+    with torch.no_grad():
+        xp = head.project(x)
     opt = torch.optim.AdamW(head.parameters(), lr=cfg.lr, weight_decay=1e-4)
-    steps = cfg.epochs * int(np.ceil(len(x) / cfg.batch_size))
+    per_epoch = int(np.ceil(len(xp) / cfg.batch_size))
+    # Small stores still get enough optimizer steps (the heads are cheap: 256-wide inputs).
+    epochs = max(cfg.epochs, int(np.ceil(cfg.min_steps / per_epoch)))
+    steps = epochs * per_epoch
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.lr, total_steps=max(1, steps))
     gen = torch.Generator().manual_seed(cfg.seed)
     head.train()
-    for ep in range(cfg.epochs):
-        perm = torch.randperm(len(x), generator=gen)
-        for s in range(0, len(x), cfg.batch_size):
+    for ep in range(epochs):
+        perm = torch.randperm(len(xp), generator=gen)
+        for s in range(0, len(xp), cfg.batch_size):
             b = perm[s : s + cfg.batch_size]
-            pp, oo, zz = head(x[b])
+            h = head.trunk(head.norm(xp[b]))
+            pp, oo, zz = (
+                head.position(h),
+                F.normalize(head.heading(h), dim=1, eps=1e-6),
+                head.zone(h),
+            )
             loss = npp_loss(pp, p[b], oo, o[b], head.s_p, head.s_o) + F.cross_entropy(zz, z[b])
             opt.zero_grad(set_to_none=True)
             loss.backward()
             opt.step()
             sched.step()
-        progress("heads", (ep + 1) / cfg.epochs)
+        progress("heads", (ep + 1) / epochs)
     return PoseModel(head.eval(), pos_mean, pos_scale)
 
 
@@ -174,9 +203,17 @@ def train_store_model(
     }
     med_reg = float(np.median(position_errors(pred.xy, gt_xy)))
     med_ret = float(np.median(position_errors(idx_tr.xy[top1], gt_xy)))
+    # Trust each observation source by its held-out accuracy: the HMM multiplies evidence over
+    # time, so a consistently poor source (e.g. PoseNet on a tiny store) would drag the path.
+    inv = np.array([1.0 / max(med_reg, 0.05) ** 2, 1.0 / max(med_ret, 0.05) ** 2])
+    w_reg, w_ret = inv / inv.sum()
+    zone_acc = float(np.mean(pred.zone_prob.argmax(1) == frames.zone[va]))
     params = SmootherParams(
         sigma_reg_m=float(np.clip(1.5 * med_reg, 0.3, 4.0)),
         sigma_ret_m=float(np.clip(1.5 * med_ret, 0.3, 4.0)),
+        w_reg=float(w_reg),
+        w_ret=float(w_ret),
+        zone_power=float(0.5 * np.clip((zone_acc - 0.5) / 0.45, 0.0, 1.0)),
     )
     index = RetrievalIndex(emb, frames.xy, frames.uv, frames.zone)
     train_s = time.perf_counter() - t0
