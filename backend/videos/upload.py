@@ -117,6 +117,11 @@ async def receive_multipart(
         elif state["name"]:
             buf = state["buf"]
             assert isinstance(buf, bytearray)
+            if b"\x00" in buf:  # no real value has one, and PostgreSQL text cannot hold it
+                errors.append(
+                    UploadError(f"form field {state['name']!r} contains a NUL character", 422)
+                )
+                return
             out.fields[str(state["name"])] = buf.decode("utf-8", "replace")
 
     parser = MultipartParser(

@@ -137,3 +137,11 @@ def test_inputs_the_database_cannot_hold_are_refused_not_crashed(any_db: Setting
         assert login.status_code == 401
         token = client.post("/api/auth/tokens", json={"username": "a\x00"}, headers=admin)
         assert token.status_code == 404
+        upload = client.post(
+            "/api/videos",
+            files={"file": ("a.mp4", b"\x00\x00\x00\x18ftypmp42", "video/mp4")},
+            data={"store_id": "cor\x00ner"},
+            headers=uploader,
+        )
+        assert upload.status_code == 422 and "NUL" in upload.json()["detail"]
+        assert list(any_db.uploads_tmp_dir.iterdir()) == []
