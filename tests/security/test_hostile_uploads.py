@@ -158,14 +158,16 @@ def test_hostile_uploads_fail_clearly_and_harm_nothing(
         outcomes = {
             name: client.get(f"/api/jobs/{jid}", headers=up).json() for name, jid in jobs.items()
         }
+        log = worker.stderr[-4000:]
         for name, words in IN_WORKER.items():
             job = outcomes[name]
-            assert job["state"] == "failed", (name, job)
+            # A job still queued here was requeued after a crash: the worker log says why.
+            assert job["state"] == "failed", (name, job, log)
             assert words in job["error"], (name, job["error"])
             assert NO_MODEL not in job["error"], name
         for name in ("good", *LIKE_GOOD):
             job = outcomes[name]
-            assert job["state"] == "failed" and NO_MODEL in job["error"], (name, job)
+            assert job["state"] == "failed" and NO_MODEL in job["error"], (name, job, log)
             assert "decoded fine" in job["error"], (name, job["error"])
         for name, words in LIKE_GOOD.items():
             assert words in outcomes[name]["error"], (name, outcomes[name]["error"])
