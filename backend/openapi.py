@@ -1,6 +1,6 @@
 """Write the API's OpenAPI schema to a file (the frontend generates its TypeScript client from it).
 
-    python -m backend.openapi frontend/openapi.json
+python -m backend.openapi frontend/openapi.json
 """
 
 from __future__ import annotations
