@@ -70,6 +70,8 @@ export function apiFilters(f: Filters): AnalyticsFilters {
     hours: hourList(f),
     weekdays: f.weekdays.length ? f.weekdays : undefined,
     sources: f.sources.length ? f.sources : undefined,
+    // Days and hours are UTC in the dashboard (its labels say so).
+    tz: "UTC",
   };
 }
 

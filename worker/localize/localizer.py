@@ -10,7 +10,7 @@ import torch
 
 from worker.localize.artifact import ModelArtifact
 from worker.localize.backbone import FeatureExtractor, embed, retrieval_embedding
-from worker.localize.geometry import StoreGrid, rasterize
+from worker.localize.geometry import StoreGrid, rasterize, zone_of_points
 from worker.localize.model import PosePredictions
 from worker.localize.retrieval import nn_temporal, resolve_temporal
 from worker.localize.smoother import Observations, SequenceSmoother, SmoothedTrack
@@ -65,7 +65,18 @@ class Localizer:
         return pose, obs, idx
 
     def smooth(self, obs: Observations, dt: float) -> SmoothedTrack:
-        return self.smoother(dt).run(obs)
+        """Smoothed track whose zone is the store zone containing the smoothed position.
+
+        The posterior's own argmax lives on 0.5 m cells, which blur zone borders; the exact
+        polygon test on the refined position agrees with how the ground truth is labelled."""
+        track = self.smoother(dt).run(obs)
+        exact = zone_of_points(self.art.store, track.xy).astype(np.int64)
+        inside = exact >= 0
+        track.zone_id[inside] = exact[inside]
+        if track.zone_posterior is not None and inside.any():
+            rows = np.nonzero(inside)[0]
+            track.zone_confidence[rows] = track.zone_posterior[rows, exact[rows]]
+        return track
 
     def all_methods(self, feats: np.ndarray, dt: float, radius_m: float = 4.0) -> FrameEstimates:
         """Every method of the benchmark on one continuous run of frames."""

@@ -67,6 +67,7 @@ class SmoothedTrack:
     zone_id: np.ndarray  # [T]
     zone_confidence: np.ndarray  # [T]
     position_sigma_m: np.ndarray  # [T]
+    zone_posterior: np.ndarray | None = None  # [T, Z] posterior mass per zone
 
 
 class SequenceSmoother:
@@ -168,6 +169,7 @@ class SequenceSmoother:
             zone_id=np.zeros(n, np.int64),
             zone_confidence=np.zeros(n),
             position_sigma_m=np.zeros(n),
+            zone_posterior=np.zeros((n, self.grid.n_zones)),
         )
         if n == 0:
             return out
@@ -248,6 +250,9 @@ class SequenceSmoother:
         zpost = torch.bincount(
             self.zone_flat, weights=pos.reshape(-1).double(), minlength=self.grid.n_zones
         )
+        zpost = zpost / torch.clamp(zpost.sum(), min=1e-30)
         out.zone_id[t] = int(torch.argmax(zpost))
-        out.zone_confidence[t] = float(zpost.max() / torch.clamp(zpost.sum(), min=1e-30))
+        out.zone_confidence[t] = float(zpost.max())
+        if out.zone_posterior is not None:
+            out.zone_posterior[t] = zpost.numpy()
         out.position_sigma_m[t] = math.sqrt(var + res**2 / 12)
