@@ -147,7 +147,8 @@ class Worker:
             if state is Beat.lost:
                 self._kill(proc)
                 return "lost"
-            if self._stop.is_set() and os.environ.get("EGOCART_WORKER_FAST_STOP"):
+            if self._stop.is_set():
+                # Stopping (SIGTERM, Ctrl-C): end the child now; the job goes back to the queue.
                 self._kill(proc)
                 return "stopped"
 
