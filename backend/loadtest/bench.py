@@ -12,6 +12,7 @@ import os
 import random
 import shutil
 import socket
+import sqlite3
 import statistics
 import subprocess
 import sys
@@ -96,16 +97,20 @@ def _dashboard_requests(store: str, days: list[date]) -> list[tuple[str, str, Pa
     ]
 
 
+Auth = tuple[httpx.Cookies, dict[str, str]]
+
+
+async def _signed_in(url: str, creds: tuple[str | None, str | None]) -> Auth:
+    """One sign-in per role, shared by its simulated users (people sign in once, then browse)."""
+    async with httpx.AsyncClient(base_url=url, timeout=120) as client:
+        headers = await _login(client, *creds)
+        return client.cookies, headers
+
+
 async def _dashboard_user(
-    url: str,
-    creds: tuple[str | None, str | None],
-    store: str,
-    days: list[date],
-    until: float,
-    stats: Stats,
+    url: str, auth: Auth, store: str, days: list[date], until: float, stats: Stats
 ) -> None:
-    async with httpx.AsyncClient(base_url=url, timeout=30) as client:
-        await _login(client, *creds)
+    async with httpx.AsyncClient(base_url=url, timeout=30, cookies=auth[0]) as client:
         while time.monotonic() < until:
             for name, path, params in _dashboard_requests(store, days):
                 if time.monotonic() >= until:
@@ -121,15 +126,10 @@ async def _dashboard_user(
 
 
 async def _uploader(
-    url: str,
-    creds: tuple[str | None, str | None],
-    store: str,
-    video: bytes,
-    until: float,
-    stats: Stats,
+    url: str, auth: Auth, store: str, video: bytes, until: float, stats: Stats
 ) -> None:
-    async with httpx.AsyncClient(base_url=url, timeout=120) as client:
-        headers = await _login(client, *creds)
+    async with httpx.AsyncClient(base_url=url, timeout=120, cookies=auth[0]) as client:
+        headers = auth[1]
         while time.monotonic() < until:
             body = video + os.urandom(64)  # new bytes each time: a new video, not a dedupe hit
             t0 = time.perf_counter()
@@ -171,9 +171,11 @@ async def _run(
     pid: int | None,
 ) -> tuple[Stats, list[float]]:
     stats, mem = Stats(), list[float]()
+    viewing = await _signed_in(url, viewer)
+    uploading = await _signed_in(url, uploader)
     until = time.monotonic() + duration
-    tasks = [_dashboard_user(url, viewer, store, days, until, stats) for _ in range(users)]
-    tasks += [_uploader(url, uploader, store, video, until, stats) for _ in range(uploads)]
+    tasks = [_dashboard_user(url, viewing, store, days, until, stats) for _ in range(users)]
+    tasks += [_uploader(url, uploading, store, video, until, stats) for _ in range(uploads)]
     await asyncio.gather(*tasks, _memory(pid, until, mem))
     return stats, mem
 
@@ -181,9 +183,16 @@ async def _run(
 def _start_server(data_dir: Path) -> tuple[subprocess.Popen[bytes], str, Path]:
     settings = get_settings()
     tmp = Path(tempfile.mkdtemp(prefix="egocart-load-"))
-    for name in ("egocart.db", "analytics.duckdb"):
-        if (settings.data_dir / name).is_file():
-            shutil.copy2(settings.data_dir / name, tmp / name)
+    if (settings.data_dir / "egocart.db").is_file():
+        # The backup API copies committed rows still in the WAL file, unlike a file copy.
+        src = sqlite3.connect(settings.data_dir / "egocart.db")
+        dst = sqlite3.connect(tmp / "egocart.db")
+        with dst:
+            src.backup(dst)
+        src.close()
+        dst.close()
+    if settings.duckdb_path.is_file():
+        shutil.copy2(settings.duckdb_path, tmp / "analytics.duckdb")
     if settings.stores_dir.is_dir():
         shutil.copytree(settings.stores_dir, tmp / "stores")
     port = _free_port()
