@@ -11,22 +11,15 @@ from sqlalchemy.orm import Session
 from backend.accounts.models import User
 from backend.analytics.db import AnalyticsDB
 from backend.core.settings import Settings, get_settings
-from backend.db.session import session_factory
+from backend.db.session import session_scope
 
 
 def get_db(request: Request) -> Iterator[Session]:
     """A metadata DB session for one request; the request boundary commits."""
     settings: Settings = request.app.state.settings
     writes = request.method not in ("GET", "HEAD", "OPTIONS")
-    db = session_factory(settings.sqlalchemy_url, writes=writes)()
-    try:
+    with session_scope(settings.sqlalchemy_url, writes=writes) as db:
         yield db
-        db.commit()
-    except BaseException:
-        db.rollback()
-        raise
-    finally:
-        db.close()
 
 
 def get_analytics(request: Request) -> AnalyticsDB:
