@@ -93,10 +93,15 @@ class JobQueue:
         backoff_seconds: float = 5.0,
     ) -> None:
         self.url = url
-        self.engine: Engine = engine_for(url)
+        engine = engine_for(url)
+        self.is_sqlite = engine.dialect.name == "sqlite"
+        # Every queue transaction writes; on SQLite take the write lock up front (a deferred
+        # transaction that reads first fails at once when another writer got in between).
+        self.engine: Engine = (
+            engine.execution_options(sqlite_begin="IMMEDIATE") if self.is_sqlite else engine
+        )
         self.lease = timedelta(seconds=lease_seconds)
         self.backoff_seconds = backoff_seconds
-        self.is_sqlite = self.engine.dialect.name == "sqlite"
 
     def _backoff(self, attempts: int) -> timedelta:
         return timedelta(seconds=self.backoff_seconds * (2 ** max(attempts - 1, 0)))
@@ -104,8 +109,7 @@ class JobQueue:
     def claim(self, worker_id: str) -> ClaimedJob | None:
         """Take the oldest runnable job, or None; expired leases are requeued first."""
         now = utcnow()
-        opts = {"sqlite_begin": "IMMEDIATE"} if self.is_sqlite else {}
-        with self.engine.connect().execution_options(**opts) as conn, conn.begin():
+        with self.engine.begin() as conn:
             self._reap_expired(conn, now)
             candidate = (
                 select(Job.id)
@@ -210,22 +214,25 @@ class JobQueue:
             )
         return bool(res.rowcount)
 
-    def succeed(self, job_id: int, worker_id: str) -> bool:
-        now = utcnow()
+    def _finish(self, job_id: int, worker_id: str, **values: Any) -> bool:
+        """End a job this worker owns; False if it is no longer ours."""
         with self.engine.begin() as conn:
             res = conn.execute(
                 update(Job)
                 .where(*self._owned(job_id, worker_id))
-                .values(
-                    state=JobState.succeeded.value,
-                    progress=100.0,
-                    stage="done",
-                    finished_at=now,
-                    lease_expires_at=None,
-                    error=None,
-                )
+                .values(finished_at=utcnow(), lease_expires_at=None, **values)
             )
         return bool(res.rowcount)
+
+    def succeed(self, job_id: int, worker_id: str) -> bool:
+        return self._finish(
+            job_id,
+            worker_id,
+            state=JobState.succeeded.value,
+            progress=100.0,
+            stage="done",
+            error=None,
+        )
 
     def fail(self, job_id: int, worker_id: str, error: str, *, retryable: bool) -> str | None:
         """Retry with backoff while attempts remain (if retryable), else fail; returns the new state."""
@@ -255,16 +262,6 @@ class JobQueue:
         return str(values["state"])
 
     def mark_cancelled(self, job_id: int, worker_id: str) -> bool:
-        now = utcnow()
-        with self.engine.begin() as conn:
-            res = conn.execute(
-                update(Job)
-                .where(*self._owned(job_id, worker_id))
-                .values(
-                    state=JobState.cancelled.value,
-                    finished_at=now,
-                    lease_expires_at=None,
-                    error="cancelled while running",
-                )
-            )
-        return bool(res.rowcount)
+        return self._finish(
+            job_id, worker_id, state=JobState.cancelled.value, error="cancelled while running"
+        )
