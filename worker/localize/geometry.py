@@ -92,14 +92,28 @@ def rasterize(store: StoreSpec, res: float = 0.5) -> StoreGrid:
     return StoreGrid(res=res, free=free, zone=zone.astype(np.int16), n_zones=len(store.zones))
 
 
+def _inside(poly: np.ndarray, xy: np.ndarray) -> np.ndarray:
+    """Even-odd ray casting of points [N, 2] against one polygon [M, 2], vectorized over both."""
+    x, y = xy[:, 0:1], xy[:, 1:2]
+    x0, y0 = poly[:, 0][None], poly[:, 1][None]
+    x1, y1 = np.roll(poly[:, 0], -1)[None], np.roll(poly[:, 1], -1)[None]
+    crosses = (y0 > y) != (y1 > y)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        xi = x0 + (y - y0) * (x1 - x0) / (y1 - y0)
+    return (crosses & (x < xi)).sum(axis=1) % 2 == 1
+
+
 def zone_of_points(store: StoreSpec, xy: np.ndarray) -> np.ndarray:
-    """Zone id of each point by exact polygon test (nearest zone centroid-free fallback: -1 kept)."""
+    """Zone id of each point by exact polygon test (first zone in id order); -1 outside all."""
+    xy = np.asarray(xy, np.float64).reshape(-1, 2)
     out = np.full(len(xy), -1, np.int16)
     for z in sorted(store.zones, key=lambda z: z.id):
-        poly = np.asarray(z.polygon, np.float32).reshape(-1, 1, 2)
-        for i, (x, y) in enumerate(xy):
-            if out[i] < 0 and cv2.pointPolygonTest(poly, (float(x), float(y)), False) >= 0:
-                out[i] = z.id
+        free = out < 0
+        if not free.any():
+            break
+        hit = _inside(np.asarray(z.polygon, np.float64), xy[free])
+        idx = np.nonzero(free)[0][hit]
+        out[idx] = z.id
     return out
 
 
