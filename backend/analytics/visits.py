@@ -63,31 +63,6 @@ CREATE TABLE IF NOT EXISTS stays (
 )
 """
 
-_COLS = (
-    "session_id, store_id, source, thr, stay_index, zone_id, prev_zone, is_last, start_t, end_t,"
-    " start_ts, duration_s, n_runs"
-)
-
-# Runs of the sessions being ingested (`_stage` holds their points), every stored threshold.
-INGEST_SQL = f"""
-INSERT INTO stays
-WITH runs AS (
-    SELECT session_id, any_value(store_id) AS store_id, any_value(source) AS source,
-        zone_run AS run_index, any_value(zone_id) AS zone_id, min(t) AS start_t,
-        max(t) + arg_max(dur_s, t) AS end_t, timezone('UTC', min(ts)) AS start_ts,
-        sum(dur_s) AS duration_s
-    FROM _stage GROUP BY session_id, zone_run
-),
-{
-    _body(
-        "SELECT runs.*, th.thr FROM runs, (SELECT unnest("
-        + repr(list(VISIT_THRESHOLDS_S))
-        + ") AS thr) th WHERE zone_id >= 0 AND duration_s >= th.thr"
-    )
-}
-SELECT {_COLS} FROM ordered
-"""
-
 
 def visits_cte(filters: AnalyticsFilters, min_visit_s: float) -> tuple[str, list[object]]:
     """`WITH ... v AS (...)`: the visits inside the filters, one row each, and the params."""
