@@ -8,7 +8,6 @@ import signal
 import subprocess
 import sys
 import time
-from pathlib import Path
 
 import click
 
@@ -160,6 +159,3 @@ def _demo_accounts_text(settings: object) -> list[str]:
     lines = ["Demo accounts (username / password / role):"]
     lines += [f"  {u} / {p} / {r}" for u, p, r in DEMO_ACCOUNTS]
     return lines
-
-
-__all__ = ["Path", "create_admin", "demo", "migrate", "serve", "worker"]

@@ -12,7 +12,7 @@ from sqlalchemy.orm import Session
 
 from backend.core.settings import Settings
 from backend.jobs import queue
-from backend.jobs.models import Job, JobState
+from backend.jobs.models import Job
 from backend.sessions.models import CartSession, SessionStatus
 from backend.stores.models import Store
 from backend.videos.models import Video
@@ -141,9 +141,6 @@ def video_path(settings: Settings, video: Video) -> Path | None:
     if video.storage_path is None:
         return None
     return settings.data_dir / video.storage_path
-
-
-__all__ = ["Accepted", "JobState", "accept_upload", "queue_localization"]
 
 
 def accept_local_file(
