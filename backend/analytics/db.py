@@ -102,8 +102,8 @@ DERIVED_DDL = (
         seconds DOUBLE NOT NULL,
         n_points INTEGER NOT NULL,
         entries INTEGER NOT NULL,
-        first_seen BOOLEAN NOT NULL,
-        first_entry BOOLEAN NOT NULL
+        seen_before BIGINT NOT NULL,
+        entered_before BIGINT NOT NULL
     )
     """,
     """

@@ -17,6 +17,9 @@ from backend.analytics.definitions import CELL_SIZES_M, MAX_POINT_GAP_S, SPEED_B
 from backend.analytics.visits import VISIT_THRESHOLDS_S
 
 HOUR_US = 3_600_000_000
+# `cells.seen_before` / `entered_before` hold one bit per earlier hour up to this far back; a
+# heatmap over sessions that span more hours counts distinct sessions instead (`heatmap.py`).
+MAX_EARLIER_HOURS = 62
 
 
 def _per_session_index(change: np.ndarray, starts: np.ndarray, lengths: np.ndarray) -> np.ndarray:
@@ -312,21 +315,18 @@ def derive_tables(stage: pa.Table) -> dict[str, pa.Table]:
         g_sh = uniq // (w * h)
         g_cell = uniq % (w * h)
         entries = np.bincount(grp, weights=enter, minlength=g).astype(np.int64)
-        # First hour of the session in (or into) the cell: groups are in (session, hour)
-        # order, so a stable sort by (session, cell) keeps hours ascending inside each.
+        # Earlier hours of the session in (or with entries into) the cell: groups are in
+        # (session, hour) order, so a stable sort by (session, cell) keeps hours ascending.
         g_sess = sess_of_row[sh_starts[g_sh]]
         order = np.argsort(g_sess * (w * h) + g_cell, kind="stable")
         sk = (g_sess * (w * h) + g_cell)[order]
-        first = np.ones(g, dtype=bool)
-        first[1:] = sk[1:] != sk[:-1]
-        first_seen = np.zeros(g, dtype=bool)
-        first_seen[order[first]] = True
-        has = order[entries[order] > 0]
-        hk = (g_sess * (w * h) + g_cell)[has]
-        hfirst = np.ones(len(has), dtype=bool)
-        hfirst[1:] = hk[1:] != hk[:-1]
-        first_entry = np.zeros(g, dtype=bool)
-        first_entry[has[hfirst]] = True
+        seen_before, entered_before = _earlier_hours(
+            sk, (hour_us[sh_starts[g_sh]] // HOUR_US)[order], entries[order] > 0
+        )
+        seen_mask = np.empty(g, dtype=np.int64)
+        seen_mask[order] = seen_before
+        entered_mask = np.empty(g, dtype=np.int64)
+        entered_mask[order] = entered_before
         parts.append(
             pa.table(
                 {
@@ -338,13 +338,33 @@ def derive_tables(stage: pa.Table) -> dict[str, pa.Table]:
                     "seconds": np.bincount(grp, weights=dur, minlength=g),
                     "n_points": np.bincount(grp, minlength=g).astype(np.int32),
                     "entries": entries.astype(np.int32),
-                    "first_seen": first_seen,
-                    "first_entry": first_entry,
+                    "seen_before": seen_mask,
+                    "entered_before": entered_mask,
                 }
             )
         )
     out["cells"] = pa.concat_tables(parts)
     return out
+
+
+def _earlier_hours(
+    key: np.ndarray, hour: np.ndarray, entered: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """Per row of (key, hour) sorted rows: bit d set if the same key has a row d hours earlier
+    (resp. one with entries), for d in 1..`MAX_EARLIER_HOURS`; hours are distinct per key."""
+    n = len(key)
+    seen = np.zeros(n, dtype=np.int64)
+    entered_before = np.zeros(n, dtype=np.int64)
+    for lag in range(1, n):
+        d = hour[lag:] - hour[:-lag]
+        same = (key[lag:] == key[:-lag]) & (d <= MAX_EARLIER_HOURS)
+        # Hours grow within a key, so once no pair at this lag is in range none further is.
+        if not same.any():
+            break
+        bit = np.left_shift(np.int64(1), np.where(same, d, 0))
+        seen[lag:] |= np.where(same, bit, 0)
+        entered_before[lag:] |= np.where(same & entered[:-lag], bit, 0)
+    return seen, entered_before
 
 
 def _stops(starts: np.ndarray, n: int) -> np.ndarray:

@@ -183,7 +183,7 @@ def test_a_file_whose_derived_tables_changed_is_rebuilt_from_its_points(
     )
     db.ingest_session(parquet, "s1")
     with db.cursor() as cur:  # as if an older version had stored cells without these flags
-        cur.execute("ALTER TABLE cells DROP COLUMN first_entry")
+        cur.execute("ALTER TABLE cells DROP COLUMN entered_before")
         cur.execute("DELETE FROM stays")
     db.close()
     db = AnalyticsDB(path)
@@ -193,6 +193,6 @@ def test_a_file_whose_derived_tables_changed_is_rebuilt_from_its_points(
         with db.cursor() as cur:
             assert cur.execute(CONSISTENCY_SQL).fetchall()[0][:6] == ("s1", 180, 180, 180, 180, 180)
             cols = {r[0] for r in cur.execute("DESCRIBE cells").fetchall()}
-        assert "first_entry" in cols
+        assert "entered_before" in cols
     finally:
         db.close()

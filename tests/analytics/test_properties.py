@@ -178,7 +178,7 @@ def test_transitions_match_pandas(spec: dict) -> None:
 @SETTINGS
 @given(
     worlds(),
-    st.sampled_from([0.5, 1.0, 2.0, 0.8, 3.0]),
+    st.sampled_from([0.5, 1.0, 2.0, 0.8, 3.0, 1.5, 0.75]),
     st.sampled_from(["occupancy", "visits"]),
     st.booleans(),
 )
@@ -289,3 +289,53 @@ def test_random_world_is_not_degenerate(tmp_path: Path) -> None:
     assert w.points["still"].mean() > 0.1 and (~w.points["still"]).mean() > 0.1
     assert np.isclose(w.points["dur_s"].max(), 2.0)
     w.db.close()
+
+
+@settings(max_examples=8, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(
+    st.integers(0, 2**31 - 1),
+    st.lists(st.integers(0, 23), min_size=1, max_size=8),
+    st.sampled_from([0.5, 1.0, 2.0]),
+    st.sampled_from(["occupancy", "visits"]),
+    st.sampled_from(["UTC", "Asia/Kolkata"]),
+)
+def test_unique_heatmap_of_sessions_over_several_hours_matches_pandas(
+    seed: int, hours: list[int], cell_m: float, metric: Metric, tz: str
+) -> None:
+    """Sessions of 3-5 hours revisit cells in later hours: each counts once, in its first
+    hour inside the filter (the `seen_before` / `entered_before` hour masks)."""
+    store = GridStore(width_m=6.0, height_m=4.0, nx=2, ny=2)
+    table = pa.concat_tables(
+        [
+            synthetic_points(
+                3, duration_s=dur, fps=0.5, seed=seed + k, store=store, prefix=f"h{k}-", days=2
+            )
+            for k, dur in enumerate((3 * 3600.0, 5 * 3600.0))
+        ]
+    )
+    f = AnalyticsFilters(store_id=store.slug, hours=hours, tz=tz)
+    with tempfile.TemporaryDirectory() as tmp:
+        db = AnalyticsDB(Path(tmp) / "analytics.duckdb")
+        db.ingest_sessions(write_sessions(table, Path(tmp) / "parquet"))
+        points = ref.prepare(table.to_pandas())
+        got = {
+            (ix, iy): v
+            for ix, iy, v in heatmap_cells(
+                db, f, cell_m=cell_m, metric=metric, unique_sessions=True
+            )
+            if v
+        }
+        want = {
+            k: v
+            for k, v in ref.heatmap(
+                points, f, cell_m=cell_m, metric=metric, unique_sessions=True
+            ).items()
+            if v
+        }
+        with db.cursor() as cur:
+            (revisits,) = cur.execute(
+                "SELECT count(*) FROM cells WHERE seen_before <> 0"
+            ).fetchone()
+        db.close()
+    assert revisits > 0
+    assert got == want
