@@ -1,8 +1,9 @@
 """`egocart bench analytics`: ingest rate and per-endpoint latency against pandas, same run.
 
 Generates random sessions (`synthetic.py`), writes one Parquet file per session as the worker
-does, ingests them, then times every analytics view warm in DuckDB and the pandas reference
-(`reference.py`) on the same points held in memory, checking both give the same answer.
+does, ingests them (`AnalyticsDB.ingest_many`), then times every analytics view warm in DuckDB
+and the pandas reference (`reference.py`) on the same points held in memory, checking both give
+the same answer.
 """
 
 from __future__ import annotations
@@ -11,7 +12,7 @@ import math
 import os
 import tempfile
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from datetime import timedelta
 from pathlib import Path
 from typing import Any
@@ -135,9 +136,14 @@ def _run(
     with Progress(console=console, transient=True) as progress:
         task = progress.add_task("ingesting", total=len(items))
         t0, c0 = time.perf_counter(), time.process_time()
-        for k in range(0, len(items), batch):
-            db.ingest_sessions(items[k : k + batch])
-            progress.advance(task, len(items[k : k + batch]))
+
+        def batches() -> Iterator[list[tuple[Path, str]]]:
+            for k in range(0, len(items), batch):
+                yield items[k : k + batch]
+                progress.advance(task, len(items[k : k + batch]))
+
+        # The bulk path (`ingest_many`: the next batch is read and derived while one is written).
+        db.ingest_many(batches())
         ingest_s, ingest_cpu = time.perf_counter() - t0, time.process_time() - c0
     one = _times(lambda: db.ingest_session(*items[0]), 3)
     pps = n_points / ingest_s
@@ -192,6 +198,11 @@ def _run(
             "heatmap occupancy 0.5 m, unique, filtered",
             lambda: heatmap(db, f_cut, geo, cell_m=0.5, unique_sessions=True),
             lambda: ref.heatmap(df, f_cut, cell_m=0.5, unique_sessions=True),
+        ),
+        (
+            "heatmap occupancy 1.5 m (from 0.5 m cells)",
+            lambda: heatmap(db, f_all, geo, cell_m=1.5),
+            lambda: ref.heatmap(df, f_all, cell_m=1.5),
         ),
         (
             "heatmap occupancy 0.75 m (from points)",

@@ -6,8 +6,10 @@ The definitions every metric shares are in `definitions.py`.
 from __future__ import annotations
 
 import threading
-from collections.abc import Iterator, Sequence
+from collections.abc import Iterable, Iterator, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import contextmanager
+from dataclasses import dataclass
 from pathlib import Path
 
 import duckdb
@@ -23,7 +25,14 @@ from backend.analytics.ingest import derive_points, derive_tables
 from backend.analytics.visits import STAYS_DDL
 from backend.trajectories.schema import COLUMNS
 
-__all__ = ["CELL_SIZES_M", "MAX_POINT_GAP_S", "SPEED_BIN_S", "STOP_SPEED_MPS", "AnalyticsDB"]
+__all__ = [
+    "CELL_SIZES_M",
+    "MAX_POINT_GAP_S",
+    "SPEED_BIN_S",
+    "STOP_SPEED_MPS",
+    "AnalyticsDB",
+    "PreparedBatch",
+]
 
 POINTS_DDL = """
 CREATE TABLE IF NOT EXISTS points (
@@ -137,6 +146,16 @@ FROM _stage
 DERIVED_TABLES = ("ingested_sessions", "zone_runs", "stays", "still_runs", "cells", "session_hours")
 
 
+@dataclass(frozen=True)
+class PreparedBatch:
+    """The rows of a batch of sessions, read and derived, ready for `AnalyticsDB.write`."""
+
+    sessions: list[str]
+    stage: pa.Table  # the points with their per-point columns (`derive_points`)
+    derived: dict[str, pa.Table]  # every derived table (`derive_tables`)
+    n_points: int
+
+
 class AnalyticsDB:
     """One read-write DuckDB connection; readers use per-call cursors (MVCC snapshots)."""
 
@@ -200,7 +219,7 @@ class AnalyticsDB:
                 f"SELECT {', '.join(COLUMNS)} FROM {table} WHERE list_contains($s, session_id)",
                 params={"s": batch},
             ).to_arrow_table()
-            self._load(cur, raw, batch, origin=table)
+            self._insert(cur, self._derive(raw, batch, origin=table))
         cur.execute(f"DROP TABLE {table}")
 
     def close(self) -> None:
@@ -223,8 +242,44 @@ class AnalyticsDB:
         """Replace several sessions in one transaction (bulk loads); returns the points ingested."""
         if not items:
             return 0
+        return self.write(self.prepare(items))
+
+    def ingest_many(self, batches: Iterable[Sequence[tuple[Path | str, str]]]) -> int:
+        """`ingest_sessions` for each batch, one transaction each, pipelined: one background
+        thread reads and derives the next batch while this one is written (both release the
+        GIL). Batches before a failing one stay committed; returns the points ingested."""
+        total = 0
+        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="ingest-prepare") as pool:
+            it = iter(b for b in batches if b)
+            first = next(it, None)
+            if first is None:
+                return 0
+            pending: Future[PreparedBatch] = pool.submit(self.prepare, first)
+            try:
+                while True:
+                    batch = pending.result()
+                    nxt = next(it, None)
+                    if nxt is not None:
+                        pending = pool.submit(self.prepare, nxt)
+                    total += self.write(batch)
+                    if nxt is None:
+                        return total
+            finally:
+                pending.cancel()
+
+    def prepare(self, items: Sequence[tuple[Path | str, str]]) -> PreparedBatch:
+        """Read the sessions' Parquet files and derive every row to insert; takes no lock and
+        touches no table, so it may run beside a write."""
         files = sorted({str(p) for p, _ in items})
         sessions = sorted({s for _, s in items})
+        # A cursor of its own, in file order (the ingest cursor's unordered setting would
+        # make `derive_points` sort).
+        with self.cursor() as cur:
+            raw = cur.sql(READ_SQL, params={"files": files, "sessions": sessions})
+            return self._derive(raw.to_arrow_table(), sessions, origin=files[0])
+
+    def write(self, batch: PreparedBatch) -> int:
+        """Replace the batch's sessions with its rows in one transaction; returns its points."""
         with self._write_lock, self.cursor() as cur:
             # Only this cursor: rows need no order (every view sorts or groups), and without it
             # DuckDB writes the inserted row groups in parallel and skips most of the checkpoint
@@ -232,19 +287,15 @@ class AnalyticsDB:
             cur.execute("SET SESSION preserve_insertion_order = false")
             cur.execute("BEGIN TRANSACTION")
             try:
-                self._delete(cur, sessions)
-                raw = cur.sql(READ_SQL, params={"files": files, "sessions": sessions})
-                n = self._load(cur, raw.to_arrow_table(), sessions, origin=files[0])
+                self._delete(cur, batch.sessions)
+                self._insert(cur, batch)
                 cur.execute("COMMIT")
             except BaseException:
                 cur.execute("ROLLBACK")
                 raise
-        return n
+        return batch.n_points
 
-    def _load(
-        self, cur: duckdb.DuckDBPyConnection, raw: pa.Table, sessions: list[str], origin: str
-    ) -> int:
-        """Insert the points of `sessions` and every derived row (inside the caller's transaction)."""
+    def _derive(self, raw: pa.Table, sessions: list[str], origin: str) -> PreparedBatch:
         if raw.num_rows == 0:
             raise ValueError(f"{origin} holds no points for session {sessions[0]}")
         stage = derive_points(raw)
@@ -260,22 +311,26 @@ class AnalyticsDB:
         missing = [s for s in sessions if s not in counts]
         if missing:
             raise ValueError(f"{origin} holds no points for session {missing[0]}")
-        cur.register("_stage", stage)
+        return PreparedBatch(sessions, stage, derived, int(sum(counts.values())))
+
+    def _insert(self, cur: duckdb.DuckDBPyConnection, batch: PreparedBatch) -> None:
+        """Insert the points and every derived row (inside the caller's transaction)."""
+        cur.register("_stage", batch.stage)
         try:
             cur.execute(POINTS_INSERT_SQL)
             for name in DERIVED_TABLES:
-                cur.register("_derived", derived[name])
+                table = batch.derived[name]
+                cur.register("_derived", table)
                 try:
-                    cols = ", ".join(derived[name].column_names)
+                    cols = ", ".join(table.column_names)
                     cur.execute(f"INSERT INTO {name} ({cols}) SELECT {cols} FROM _derived")
                 finally:
                     cur.unregister("_derived")
             for hook in self.ingest_hooks:
-                for sid in sessions:
+                for sid in batch.sessions:
                     hook(cur, sid)
         finally:
             cur.unregister("_stage")
-        return int(sum(counts.values()))
 
     def delete_session(self, session_id: str) -> None:
         """Remove a session from every analytics table."""

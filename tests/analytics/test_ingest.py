@@ -196,3 +196,24 @@ def test_a_file_whose_derived_tables_changed_is_rebuilt_from_its_points(
         assert "entered_before" in cols
     finally:
         db.close()
+
+
+def test_ingest_many_pipelines_batches_and_keeps_those_before_a_failure(
+    db: AnalyticsDB, tmp_path: Path
+) -> None:
+    files = {
+        sid: write_parquet_atomic(
+            session_table(sid, [(*zone_centre(k % 4), 20.0)]), tmp_path / f"{sid}.parquet"
+        )
+        for k, sid in enumerate(("a", "b", "c", "d", "e"))
+    }
+    batches = [[(files["a"], "a"), (files["b"], "b")], [], [(files["c"], "c")], [(files["d"], "d")]]
+    assert db.ingest_many(iter(batches)) == 4 * 60
+    assert db.ingest_many([]) == 0
+    bad = [[(files["e"], "e")], [(files["a"], "a"), (files["e"], "a")], [(files["b"], "x")]]
+    with pytest.raises(ValueError, match="no points for session x"):
+        db.ingest_many(bad)
+    with db.cursor() as cur:
+        rows = cur.execute(CONSISTENCY_SQL).fetchall()
+    assert [r[0] for r in rows] == ["a", "b", "c", "d", "e"]
+    assert all(len(set(r[1:6])) == 1 for r in rows)
