@@ -2,16 +2,26 @@
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from datetime import date
 from typing import Annotated, Any, Literal
 
+import pyarrow as pa
 from fastapi import APIRouter, Depends, HTTPException, Path, Query, Request
 from fastapi.responses import StreamingResponse
 from pydantic import BaseModel, ValidationError
 
 from backend.analytics.compare import compare
 from backend.analytics.dwell import DEFAULT_MIN_VISIT_S, dwell
-from backend.analytics.exports import DATASETS, csv_stream, dataset_batches, parquet_stream
+from backend.analytics.exports import (
+    DATASETS,
+    compare_batches,
+    csv_stream,
+    dataset_batches,
+    occupancy_batches,
+    parquet_stream,
+    stops_batches,
+)
 from backend.analytics.figures import (
     figure_json,
     heatmap_figure,
@@ -180,6 +190,68 @@ def get_compare(
     return compare(analytics, f, geo, a=(a_from, a_to), b=(b_from, b_to), min_visit_s=min_visit_s)
 
 
+ExportFormat = Annotated[Literal["csv", "parquet"], Path()]
+EXPORT_RESPONSES: dict[int | str, dict[str, Any]] = {
+    200: {"content": {"text/csv": {}, "application/vnd.apache.parquet": {}}}
+}
+
+
+def _export(
+    batches: Iterator[pa.RecordBatch], store_id: str, name: str, fmt: str
+) -> StreamingResponse:
+    headers = {"Content-Disposition": f'attachment; filename="{store_id}-{name}.{fmt}"'}
+    if fmt == "csv":
+        return StreamingResponse(
+            csv_stream(batches), media_type="text/csv; charset=utf-8", headers=headers
+        )
+    return StreamingResponse(
+        parquet_stream(batches), media_type="application/vnd.apache.parquet", headers=headers
+    )
+
+
+# The views' own exports come before the generic route, which would take their names.
+@router.get("/export/occupancy.{fmt}", response_class=StreamingResponse, responses=EXPORT_RESPONSES)
+def get_export_occupancy(
+    f: Filters, geo: Geometry, analytics: Analytics, fmt: ExportFormat
+) -> StreamingResponse:
+    """The occupancy view (hours, weekdays, weekday x hour, zone x hour) as CSV or Parquet."""
+    return _export(occupancy_batches(analytics, f, geo), f.store_id, "occupancy", fmt)
+
+
+@router.get("/export/stops.{fmt}", response_class=StreamingResponse, responses=EXPORT_RESPONSES)
+def get_export_stops(
+    f: Filters,
+    geo: Geometry,
+    analytics: Analytics,
+    fmt: ExportFormat,
+    min_stop_s: Annotated[float, Query(ge=0, le=3600)] = DEFAULT_MIN_STOP_S,
+) -> StreamingResponse:
+    """Stops per zone as CSV or Parquet."""
+    batches = stops_batches(analytics, f, geo, min_stop_s=min_stop_s)
+    return _export(batches, f.store_id, "stops", fmt)
+
+
+@router.get("/export/compare.{fmt}", response_class=StreamingResponse, responses=EXPORT_RESPONSES)
+def get_export_compare(
+    f: Filters,
+    geo: Geometry,
+    analytics: Analytics,
+    fmt: ExportFormat,
+    a_from: date,
+    a_to: date,
+    b_from: date,
+    b_to: date,
+    min_visit_s: MinVisit = DEFAULT_MIN_VISIT_S,
+) -> StreamingResponse:
+    """The period comparison per zone (A, B, B minus A) as CSV or Parquet."""
+    if a_from > a_to or b_from > b_to:
+        raise HTTPException(422, "each period must end on or after its start")
+    batches = compare_batches(
+        analytics, f, geo, a=(a_from, a_to), b=(b_from, b_to), min_visit_s=min_visit_s
+    )
+    return _export(batches, f.store_id, "compare", fmt)
+
+
 @router.get(
     "/export/{dataset}.{fmt}",
     response_class=StreamingResponse,
@@ -193,7 +265,7 @@ def get_export(
         Literal["trajectories", "visits", "dwell", "transitions", "heatmap"],
         Path(description=", ".join(DATASETS)),
     ],
-    fmt: Annotated[Literal["csv", "parquet"], Path()],
+    fmt: ExportFormat,
     min_visit_s: MinVisit = DEFAULT_MIN_VISIT_S,
     cell_m: Annotated[float, Query(ge=0.05, le=50)] = 1.0,
     metric: Metric = "occupancy",
@@ -212,12 +284,4 @@ def get_export(
         unique_sessions=unique_sessions,
         normalize=normalize,
     )
-    name = f"{f.store_id}-{dataset}.{fmt}"
-    headers = {"Content-Disposition": f'attachment; filename="{name}"'}
-    if fmt == "csv":
-        return StreamingResponse(
-            csv_stream(batches), media_type="text/csv; charset=utf-8", headers=headers
-        )
-    return StreamingResponse(
-        parquet_stream(batches), media_type="application/vnd.apache.parquet", headers=headers
-    )
+    return _export(batches, f.store_id, dataset, fmt)

@@ -1,4 +1,5 @@
-"""Exports for analysts: trajectories, visits, dwell, transitions and the heatmap grid.
+"""Exports for analysts: trajectories, visits, dwell, transitions, the heatmap grid, occupancy,
+stops and the period comparison.
 
 Every dataset is produced as Arrow record batches with the views' filters, then written as CSV
 (streamed, UTF-8, header row, ISO 8601 timestamps, spreadsheet formulas escaped) or Parquet.
@@ -16,11 +17,14 @@ from typing import Any, Literal
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from backend.analytics.compare import compare
 from backend.analytics.db import AnalyticsDB
 from backend.analytics.dwell import DEFAULT_MIN_VISIT_S, dwell
 from backend.analytics.filters import AnalyticsFilters
 from backend.analytics.heatmap import Metric, Normalize, heatmap
+from backend.analytics.occupancy import occupancy
 from backend.analytics.schemas import StoreGeometry
+from backend.analytics.stops import DEFAULT_MIN_STOP_S, stops
 from backend.analytics.transitions import transitions
 from backend.analytics.visits import visits_cte
 
@@ -143,6 +147,138 @@ def dataset_batches(
         )
     else:
         raise ValueError(f"unknown dataset {dataset!r}; one of {', '.join(DATASETS)}")
+
+
+OCCUPANCY_SCHEMA = pa.schema(
+    [
+        ("bucket", pa.string()),  # hour, weekday, weekday_hour or zone_hour
+        ("weekday", pa.int64()),
+        ("hour", pa.int64()),
+        ("zone_id", pa.int64()),
+        ("zone_name", pa.string()),
+        ("sessions", pa.int64()),
+        ("cart_hours", pa.float64()),
+        ("dwell_s", pa.float64()),
+    ]
+)
+
+
+def occupancy_batches(
+    db: AnalyticsDB, filters: AnalyticsFilters, geometry: StoreGeometry
+) -> Iterator[pa.RecordBatch]:
+    """The occupancy view in long form: one row per hour of day, weekday, (weekday, hour) and
+    (zone, hour), with the figures that bucket has (the others are empty)."""
+    o = occupancy(db, filters, geometry)
+    names = geometry.zone_map()
+    empty = dict.fromkeys(OCCUPANCY_SCHEMA.names)
+    rows = [
+        {**empty, "bucket": "hour", "hour": r.key, **r.model_dump(exclude={"key"})}
+        for r in o.by_hour
+    ]
+    rows += [
+        {**empty, "bucket": "weekday", "weekday": r.key, **r.model_dump(exclude={"key"})}
+        for r in o.by_weekday
+    ]
+    rows += [
+        {**empty, "bucket": "weekday_hour", "weekday": d + 1, "hour": h, "sessions": n}
+        for d, row in enumerate(o.weekday_hour_sessions)
+        for h, n in enumerate(row)
+    ]
+    rows += [
+        {
+            **empty,
+            "bucket": "zone_hour",
+            "zone_id": zid,
+            "zone_name": names[zid].name if zid in names else f"zone {zid}",
+            "hour": h,
+            "dwell_s": s,
+        }
+        for zid, row in zip(o.zone_ids, o.zone_hour_dwell_s, strict=True)
+        for h, s in enumerate(row)
+    ]
+    yield pa.RecordBatch.from_pylist(rows, schema=OCCUPANCY_SCHEMA)
+
+
+STOPS_SCHEMA = pa.schema(
+    [
+        ("zone_id", pa.int64()),
+        ("zone_name", pa.string()),
+        ("stops", pa.int64()),
+        ("stop_s", pa.float64()),
+        ("mean_stop_s", pa.float64()),
+        ("median_stop_s", pa.float64()),
+        ("sessions", pa.int64()),
+        ("still_share", pa.float64()),
+        ("min_stop_s", pa.float64()),
+    ]
+)
+
+
+def stops_batches(
+    db: AnalyticsDB,
+    filters: AnalyticsFilters,
+    geometry: StoreGeometry,
+    *,
+    min_stop_s: float = DEFAULT_MIN_STOP_S,
+) -> Iterator[pa.RecordBatch]:
+    """The stops view: one row per zone."""
+    st = stops(db, filters, geometry, min_stop_s=min_stop_s)
+    rows = [{**z.model_dump(), "min_stop_s": st.min_stop_s} for z in st.zones]
+    yield pa.RecordBatch.from_pylist(rows, schema=STOPS_SCHEMA)
+
+
+_PERIOD_FIELDS = ("total_s", "share_of_time", "visits", "mean_visit_s", "median_visit_s")
+_PERIOD_FIELDS_2 = ("sessions", "reach")
+COMPARE_SCHEMA = pa.schema(
+    [
+        ("zone_id", pa.int64()),
+        ("zone_name", pa.string()),
+        *[
+            (f"{p}_{name}", pa.int64() if name in ("visits", "sessions") else pa.float64())
+            for p in ("a", "b")
+            for name in (*_PERIOD_FIELDS, *_PERIOD_FIELDS_2)
+        ],
+        ("total_s_diff", pa.float64()),
+        ("share_diff", pa.float64()),
+        ("visits_diff", pa.int64()),
+        ("reach_diff", pa.float64()),
+        ("median_visit_s_diff", pa.float64()),
+        ("a_from", pa.date32()),
+        ("a_to", pa.date32()),
+        ("b_from", pa.date32()),
+        ("b_to", pa.date32()),
+    ]
+)
+
+
+def compare_batches(
+    db: AnalyticsDB,
+    filters: AnalyticsFilters,
+    geometry: StoreGeometry,
+    *,
+    a: tuple[date | None, date | None],
+    b: tuple[date | None, date | None],
+    min_visit_s: float = DEFAULT_MIN_VISIT_S,
+) -> Iterator[pa.RecordBatch]:
+    """The period comparison: one row per zone, period A's and B's figures and B minus A."""
+    c = compare(db, filters, geometry, a=a, b=b, min_visit_s=min_visit_s)
+    rows = []
+    for z in c.zones:
+        row: dict[str, Any] = {"zone_id": z.zone_id, "zone_name": z.zone_name}
+        for p, d in (("a", z.a), ("b", z.b)):
+            row |= {f"{p}_{name}": getattr(d, name) for name in _PERIOD_FIELDS + _PERIOD_FIELDS_2}
+        row |= z.model_dump(
+            include={
+                "total_s_diff",
+                "share_diff",
+                "visits_diff",
+                "reach_diff",
+                "median_visit_s_diff",
+            }
+        )
+        row |= {"a_from": a[0], "a_to": a[1], "b_from": b[0], "b_to": b[1]}
+        rows.append(row)
+    yield pa.RecordBatch.from_pylist(rows, schema=COMPARE_SCHEMA)
 
 
 def escape_cell(value: Any) -> str:

@@ -136,6 +136,46 @@ def test_exports_stream_csv_and_parquet(client: TestClient) -> None:
     assert client.get("/api/analytics/export/secrets.csv", params=Q).status_code == 422
 
 
+def test_occupancy_stops_and_compare_export_what_their_views_show(client: TestClient) -> None:
+    occ = client.get("/api/analytics/occupancy", params={**Q, "sources": "localized"}).json()
+    r = client.get("/api/analytics/export/occupancy.csv", params={**Q, "sources": "localized"})
+    assert r.status_code == 200 and r.headers["content-type"].startswith("text/csv")
+    assert 'filename="synthetic-occupancy.csv"' in r.headers["content-disposition"]
+    rows = list(csv.DictReader(io.StringIO(r.text)))
+    hours = {int(x["hour"]): int(x["sessions"]) for x in rows if x["bucket"] == "hour"}
+    assert hours == {h["key"]: h["sessions"] for h in occ["by_hour"]} and sum(hours.values()) == 1
+    cells = [x for x in rows if x["bucket"] == "weekday_hour"]
+    assert len(cells) == 7 * 24
+    assert {(x["weekday"], x["hour"]) for x in cells if x["sessions"] != "0"} == {("1", "9")}
+    zone_hours = [x for x in rows if x["bucket"] == "zone_hour" and float(x["dwell_s"])]
+    assert {x["zone_name"] for x in zone_hours} == {"Zone 0", "Zone 5"}
+
+    st = client.get("/api/analytics/stops", params={**Q, "min_stop_s": 10}).json()
+    r = client.get("/api/analytics/export/stops.parquet", params={**Q, "min_stop_s": 10})
+    assert r.headers["content-type"] == "application/vnd.apache.parquet"
+    table = pq.read_table(pa.BufferReader(r.content)).to_pylist()
+    assert [(z["zone_id"], z["stops"], z["stop_s"]) for z in table] == [
+        (z["zone_id"], z["stops"], z["stop_s"]) for z in st["zones"]
+    ]
+    assert {z["min_stop_s"] for z in table} == {10.0}
+
+    day = MONDAY.date()
+    periods = {"a_from": day, "a_to": day, "b_from": day + timedelta(1), "b_to": day + timedelta(1)}
+    r = client.get("/api/analytics/export/compare.csv", params={**Q, **periods})
+    rows = {int(x["zone_id"]): x for x in csv.DictReader(io.StringIO(r.text))}
+    assert float(rows[5]["total_s_diff"]) == pytest.approx(-(30.0 - 1 / 3))
+    assert (rows[5]["a_visits"], rows[5]["b_visits"], rows[5]["visits_diff"]) == ("1", "0", "-1")
+    assert rows[5]["a_from"] == day.isoformat()
+    assert client.get("/api/analytics/export/compare.csv", params=Q).status_code == 422
+    backwards = {**periods, "a_from": day + timedelta(3)}
+    assert (
+        client.get("/api/analytics/export/compare.csv", params={**Q, **backwards}).status_code
+        == 422
+    )
+    bad = client.get("/api/analytics/export/stops.csv", params={**Q, "hours": 25})
+    assert bad.status_code == 422
+
+
 def test_the_schema_is_typed_for_the_generated_client(client: TestClient) -> None:
     schema = client.get("/openapi.json").json()
     dwell = schema["paths"]["/api/analytics/dwell"]["get"]

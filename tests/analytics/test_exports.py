@@ -128,3 +128,26 @@ def test_unknown_zone_ids_still_export(db: AnalyticsDB, tmp_path: Path) -> None:
     ingest_tables(db, [session_table("s1", [(*zone_centre(5), 30.0)])], tmp_path)
     rows = read_csv(list(csv_stream(dataset_batches(db, "dwell", F, geo))))
     assert [r[0] for r in rows[1:]] == ["0", "5"] and rows[2][1] == "zone 5"
+
+
+def test_zone_names_in_view_exports_are_escaped(
+    db: AnalyticsDB, tmp_path: Path, geometry: StoreGeometry
+) -> None:
+    from datetime import date
+
+    from backend.analytics.exports import compare_batches, occupancy_batches, stops_batches
+
+    zones = [z.model_copy() for z in geometry.zones]
+    zones[0] = zones[0].model_copy(update={"name": "@SUM(A1)"})
+    geo = geometry.model_copy(update={"zones": zones})
+    ingest_tables(db, [session_table("s1", [(*zone_centre(0), 60.0)])], tmp_path)
+    day = date(2026, 3, 2)
+    for batches in (
+        occupancy_batches(db, F, geo),
+        stops_batches(db, F, geo, min_stop_s=0.0),
+        compare_batches(db, F, geo, a=(day, day), b=(day, day)),
+    ):
+        rows = read_csv(list(csv_stream(batches)))
+        col = rows[0].index("zone_name")
+        names = {r[col] for r in rows[1:]}
+        assert "'@SUM(A1)" in names and "@SUM(A1)" not in names
