@@ -13,12 +13,22 @@ from sqlalchemy.orm import Session, sessionmaker
 # Every mapped class must be known before the first flush resolves foreign keys.
 import backend.db.models  # noqa: F401
 
+# A request holds its connection until it ends (analytics requests: through the DuckDB query),
+# and FastAPI runs up to 40 sync routes at once: with SQLAlchemy's default pool (5 + 10) the
+# 16th concurrent request waited for a connection, and a burst of 50 dashboard users timed out
+# after 30 s (measured by `egocart bench load`). SQLite connections are only file handles.
+SQLITE_POOL = {"pool_size": 40, "max_overflow": 40}
+POSTGRES_POOL = {"pool_size": 10, "max_overflow": 40}
+
 
 def make_engine(url: str, **kwargs: Any) -> Engine:
     """An engine; SQLite gets WAL, a busy timeout and explicit BEGIN handling."""
     if url.startswith("sqlite"):
+        pool = {} if ":memory:" in url or url in ("sqlite://", "sqlite:///") else SQLITE_POOL
         engine = create_engine(
-            url, connect_args={"timeout": 30, "check_same_thread": False}, **kwargs
+            url,
+            connect_args={"timeout": 30, "check_same_thread": False},
+            **{**pool, **kwargs},
         )
 
         @event.listens_for(engine, "connect")
@@ -38,7 +48,7 @@ def make_engine(url: str, **kwargs: Any) -> Engine:
             conn.exec_driver_sql(f"BEGIN {mode}")
 
         return engine
-    return create_engine(url, pool_pre_ping=True, **kwargs)
+    return create_engine(url, pool_pre_ping=True, **{**POSTGRES_POOL, **kwargs})
 
 
 @lru_cache(maxsize=8)

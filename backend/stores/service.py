@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import shutil
+import threading
 from pathlib import Path
 
 from sqlalchemy import select
@@ -26,12 +27,29 @@ def list_stores(db: Session) -> list[Store]:
     )
 
 
+# Parsed specs by store id, valid while the row's updated_at is unchanged: every analytics
+# request needs its store's geometry, and decoding + validating store.json was 13 % of the
+# API's CPU under `egocart bench load`.
+_SPEC_CACHE: dict[str, tuple[object, StoreSpec]] = {}
+_SPEC_LOCK = threading.Lock()
+
+
 def get_store_spec(db: Session, store_id: str) -> StoreSpec:
     """The validated store.json of a store; LookupError if there is no such store."""
+    stamp = db.execute(select(Store.updated_at).where(Store.id == store_id)).first()
+    if stamp is None:
+        raise LookupError(f"no store {store_id!r}")
+    with _SPEC_LOCK:
+        hit = _SPEC_CACHE.get(store_id)
+    if hit is not None and hit[0] == stamp[0]:
+        return hit[1]
     store = db.get(Store, store_id)
     if store is None:
         raise LookupError(f"no store {store_id!r}")
-    return StoreSpec.model_validate(store.spec)
+    spec = StoreSpec.model_validate(store.spec)
+    with _SPEC_LOCK:
+        _SPEC_CACHE[store_id] = (stamp[0], spec)
+    return spec
 
 
 def store_dir(stores_root: Path, store_id: str) -> Path:

@@ -75,8 +75,20 @@ def test_create_store_upload_floorplan_and_zones(settings: Settings) -> None:
                 "polygon": [[20, 0], [40, 0], [40, 20], [20, 20]],
             },
         ]
+
+        def outlined() -> list[str]:
+            fig = client.get(
+                "/api/analytics/heatmap",
+                params={"store_id": "north", "format": "figure"},
+                headers=headers,
+            )
+            assert fig.status_code == 200, fig.text
+            return [t["name"] for t in fig.json()["data"] if t.get("mode") == "lines"]
+
+        assert outlined() == ["Whole store"]  # the geometry is now cached in the API
         r = client.put("/api/stores/north/zones", json=zones, headers=headers)
         assert r.status_code == 200, r.text
+        assert outlined() == ["Produce", "Dairy"], "the dashboard kept the old zones"
         assert [(z["zone_index"], z["department"]) for z in r.json()["zones"]] == [
             (0, "produce"),
             (1, "dairy"),
