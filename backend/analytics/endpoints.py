@@ -24,7 +24,7 @@ from backend.analytics.exports import (
 )
 from backend.analytics.figures import (
     figure_json,
-    heatmap_figure,
+    heatmap_figure_json,
     sankey_figure,
     transition_matrix_figure,
 )
@@ -130,7 +130,7 @@ def get_heatmap(
         percentile=percentile,
     )
     if format == "figure":
-        return PlotlyFigure(**figure_json(heatmap_figure(grid, geo)))
+        return PlotlyFigure(**heatmap_figure_json(grid, geo))
     return grid
 
 

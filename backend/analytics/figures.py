@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import copy
 import json
+import threading
 from typing import Any
 
 import numpy as np
@@ -66,8 +68,51 @@ def _zone_outlines(fig: go.Figure, geometry: StoreGeometry) -> None:
         )
 
 
-def heatmap_figure(grid: HeatmapGrid, geometry: StoreGeometry) -> go.Figure:
-    """The grid over the floor plan, colours capped at the robust maximum, zones outlined."""
+# The store's part of a heatmap figure (axes, floor plan image, zone outlines, template) as JSON,
+# by geometry: building it through plotly's validating objects on every request was 12 % of
+# the API's CPU under `egocart bench load`.
+_BASE: dict[str, dict[str, Any]] = {}
+_BASE_LOCK = threading.Lock()
+
+
+def _store_base(geometry: StoreGeometry) -> dict[str, Any]:
+    key = geometry.model_dump_json()
+    with _BASE_LOCK:
+        hit = _BASE.get(key)
+    if hit is None:
+        fig = go.Figure()
+        _store_axes(fig, geometry)
+        _zone_outlines(fig, geometry)
+        hit = figure_json(fig)
+        with _BASE_LOCK:
+            if len(_BASE) >= 64:
+                _BASE.clear()
+            _BASE[key] = hit
+    return hit
+
+
+def heatmap_figure_json(grid: HeatmapGrid, geometry: StoreGeometry) -> dict[str, Any]:
+    """`heatmap_figure` as plain JSON, with the store's part built once per geometry."""
+    # Through a figure, so arrays get the same typed-array encoding as `heatmap_figure`'s.
+    heat = json.loads(go.Figure(_heat_trace(grid)).to_json())["data"][0]
+    base = copy.deepcopy(_store_base(geometry))
+    base["data"] = [heat, *base.get("data", [])]
+    base["layout"].update(_heat_layout(grid))
+    return base
+
+
+def _heat_layout(grid: HeatmapGrid) -> dict[str, Any]:
+    title = f"{grid.metric.capitalize()} heatmap, {grid.cell_m:g} m cells"
+    return {
+        "title": {
+            "text": f"{title}<br><sub>{source_label(grid.filters)}; colour capped at"
+            f" p{grid.percentile:g}</sub>"
+        },
+        "plot_bgcolor": "white",
+    }
+
+
+def _heat_trace(grid: HeatmapGrid) -> go.Heatmap:
     z = np.array(grid.values, dtype=float)
     z[z <= 0] = np.nan  # empty cells stay transparent so the floor plan shows through
     xs = (np.arange(grid.nx) + 0.5) * grid.cell_m + grid.x0
@@ -77,29 +122,25 @@ def heatmap_figure(grid: HeatmapGrid, geometry: StoreGeometry) -> go.Figure:
     )
     if grid.unique_sessions:
         unit = {"percent": "%", "per_session": "share of sessions"}.get(grid.normalize, "sessions")
-    fig = go.Figure(
-        go.Heatmap(
-            x=xs,
-            y=ys,
-            z=z,
-            zmin=0,
-            zmax=grid.color_max or None,
-            colorscale="YlOrRd",
-            opacity=0.75,
-            colorbar={"title": {"text": unit}},
-            hovertemplate="x %{x:.1f} m, y %{y:.1f} m: %{z:.3g}<extra></extra>",
-        )
+    return go.Heatmap(
+        x=xs,
+        y=ys,
+        z=z,
+        zmin=0,
+        zmax=grid.color_max or None,
+        colorscale="YlOrRd",
+        opacity=0.75,
+        colorbar={"title": {"text": unit}},
+        hovertemplate="x %{x:.1f} m, y %{y:.1f} m: %{z:.3g}<extra></extra>",
     )
+
+
+def heatmap_figure(grid: HeatmapGrid, geometry: StoreGeometry) -> go.Figure:
+    """The grid over the floor plan, colours capped at the robust maximum, zones outlined."""
+    fig = go.Figure(_heat_trace(grid))
     _store_axes(fig, geometry)
     _zone_outlines(fig, geometry)
-    title = f"{grid.metric.capitalize()} heatmap, {grid.cell_m:g} m cells"
-    fig.update_layout(
-        title={
-            "text": f"{title}<br><sub>{source_label(grid.filters)}; colour capped at"
-            f" p{grid.percentile:g}</sub>"
-        },
-        plot_bgcolor="white",
-    )
+    fig.update_layout(**_heat_layout(grid))
     return fig
 
 
