@@ -59,3 +59,70 @@ def test_blocks_give_the_same_path_as_one_pass(store, track) -> None:
     whole = SequenceSmoother(grid, SmootherParams(), dt=1 / 3).run(obs)
     blocked = SequenceSmoother(grid, SmootherParams(block_frames=40), dt=1 / 3).run(obs)
     assert np.linalg.norm(whole.xy - blocked.xy, axis=1).mean() < 0.5
+
+
+def _mass_at(smoother: SequenceSmoother, a, ys: tuple[float, float]) -> float:  # type: ignore[no-untyped-def]
+    gy = smoother.gy.numpy()
+    band = (gy >= ys[0]) & (gy < ys[1])
+    return float(a.sum(0).numpy()[band].sum() / a.sum())
+
+
+def test_probability_never_tunnels_through_a_shelf(store) -> None:
+    """A cart beside a thin shelf reaches the aisle behind it only around the shelf's end."""
+    import torch
+
+    thin = store.model_copy(deep=True)
+    for ob in thin.obstacles:  # 0.5 m shelves: one blocked cell on the 0.5 m grid
+        (x0, y0), (x1, _), _, _ = ob.polygon
+        ob.polygon = [(x0, y0), (x1, y0), (x1, y0 + 0.5), (x0, y0 + 0.5)]
+    grid = rasterize(thin, 0.5)
+    for no_tunnel, crosses in ((True, False), (False, True)):
+        sm = SequenceSmoother(grid, SmootherParams(no_tunnel=no_tunnel), dt=1 / 3)
+        a = torch.zeros(sm.p.n_heading, *grid.free.shape)
+        iy, ix = grid.cell_of(np.array([[10.0, 6.75]]))  # against the shelf y 7-7.5, mid-aisle
+        a[:, iy[0], ix[0]] = 1.0
+        for _ in range(3):  # one second at 3 fps; the shelf's end is 7 m away
+            a = sm._move(sm._turn(a))
+        beyond = _mass_at(sm, a, (7.5, 11.0))
+        assert (beyond > 1e-6) == crosses, (no_tunnel, beyond)
+
+
+def test_a_cart_standing_still_adds_little_evidence(store, track) -> None:
+    """Sixty identical frames of a wrong place must not outvote the path that led there."""
+    xy, uv = track
+    n_move = 40
+    stop = np.repeat(xy[n_move - 1 : n_move], 60, 0)
+    path = np.concatenate([xy[:n_move], stop])
+    head = np.concatenate([uv[:n_move], np.repeat(uv[n_move - 1 : n_move], 60, 0)])
+    obs = _noisy_observations(path, head, seed=3)
+    wrong = path[n_move - 1] + np.array([0.0, 4.0])  # the look-alike aisle behind the shelf
+    obs.reg_xy[n_move:] = wrong
+    obs.cand_xy[n_move:] = wrong
+    sims = np.full(len(path), 0.9)
+    sims[n_move:] = 0.999  # the embedding barely changes while the cart stands
+    grid = rasterize(store, 0.5)
+    params = SmootherParams(sigma_reg_m=0.6, sigma_ret_m=0.6)
+    sm = SequenceSmoother(grid, params, dt=1 / 3)
+    assert sm.evidence_weight(obs, 5) == 1.0
+    tempered = sm.run(Observations(**{**obs.__dict__, "frame_sim": sims}))
+    naive = sm.run(obs)  # no frame similarities: every frame counts fully
+    at_stop = slice(n_move + 5, None)
+    err_t = np.linalg.norm(tempered.xy[at_stop] - path[at_stop], axis=1).mean()
+    err_n = np.linalg.norm(naive.xy[at_stop] - path[at_stop], axis=1).mean()
+    assert err_t < 1.0 < err_n, (err_t, err_n)
+
+
+def test_sessions_start_at_the_entrance_when_the_first_frames_say_nothing(store) -> None:
+    grid = rasterize(store, 0.5)
+    n = 3
+    blank = Observations(
+        reg_xy=np.full((n, 2), 10.0),
+        reg_uv=np.tile([1.0, 0.0], (n, 1)),
+        zone_prob=np.full((n, 4), 0.25),
+        cand_xy=np.full((n, 1, 2), 10.0),
+        cand_uv=np.tile([1.0, 0.0], (n, 1, 1)),
+        cand_sim=np.full((n, 1), 0.5),
+    )
+    flat = SmootherParams(w_reg=0.0, w_ret=0.0, floor=1.0)  # observations carry no information
+    out = SequenceSmoother(grid, flat, dt=1 / 3, entrance=(1.5, 1.5)).run(blank)
+    assert np.linalg.norm(out.xy[0] - [1.5, 1.5]) < 1.5

@@ -46,7 +46,13 @@ class Localizer:
     def smoother(self, dt: float) -> SequenceSmoother:
         key = round(dt, 4)
         if key not in self._smoothers:
-            self._smoothers[key] = SequenceSmoother(self.grid, self.art.smoother_params, dt)
+            ent = self.art.store.entrance
+            self._smoothers[key] = SequenceSmoother(
+                self.grid,
+                self.art.smoother_params,
+                dt,
+                entrance=(float(ent[0]), float(ent[1])) if ent is not None else None,
+            )
         return self._smoothers[key]
 
     def observations(self, feats: np.ndarray) -> tuple[PosePredictions, Observations, np.ndarray]:
@@ -61,6 +67,7 @@ class Localizer:
             cand_xy=self.art.index.xy[idx],
             cand_uv=self.art.index.uv[idx],
             cand_sim=sim,
+            frame_sim=np.concatenate([[0.0], np.sum(q[1:] * q[:-1], axis=1)]) if len(q) else None,
         )
         return pose, obs, idx
 

@@ -3,8 +3,12 @@
 Observations per frame: the PoseNet regression (position, heading), the top-k retrieval
 candidates (weighted by similarity) and the zone classifier's probabilities. The motion model is
 a cart's speed and turn-rate limits; cells inside shelves have zero probability. The state lives
-on a grid [heading, row, col]; one motion step is a circular heading blur followed by a depthwise
-2D convolution whose kernel, per heading bin, spreads mass forward along that heading.
+on a grid [heading, row, col]; one motion step is a circular heading blur followed by depthwise
+2D convolutions whose kernel, per heading bin, spreads mass forward along that heading.
+
+The move is split into sub-steps of at most one cell (3x3 kernels), with blocked cells zeroed
+after each: mass can then only flow through free space, never tunnel through a shelf into the
+look-alike aisle next door (a single wide kernel would jump a 0.9 m gondola in one frame).
 """
 
 from __future__ import annotations
@@ -41,6 +45,19 @@ class SmootherParams:
     zone_floor: float = 0.02
     refine_radius_m: float = 1.5
     block_frames: int = 600
+    no_tunnel: bool = True  # one-cell sub-steps: mass cannot cross a shelf between frames
+    # A cart standing still films the same view again and again: those frames are not
+    # independent evidence. Emissions are tempered by how new a frame is (cosine similarity of
+    # its embedding with the previous frame's): weight 1 up to repeat_sim_lo, repeat_min_weight
+    # from repeat_sim_hi (measured on demo sessions: moving frames 0.90 median, 0.97 at p95;
+    # still frames 0.99 at p5).
+    repeat_sim_lo: float = 0.95
+    repeat_sim_hi: float = 0.995
+    repeat_min_weight: float = 0.02
+    # Carts are taken at the entrance: this share of the first frame's prior sits within
+    # entrance_sigma_m of the store's entrance (when the store has one), the rest is uniform.
+    entrance_prior: float = 0.5
+    entrance_sigma_m: float = 1.5
 
     def to_dict(self) -> dict[str, float]:
         return asdict(self)
@@ -56,6 +73,7 @@ class Observations:
     cand_xy: np.ndarray  # [T, K, 2]
     cand_uv: np.ndarray  # [T, K, 2]
     cand_sim: np.ndarray  # [T, K] cosine similarities
+    frame_sim: np.ndarray | None = None  # [T] cosine similarity with the previous frame
 
 
 @dataclass
@@ -73,8 +91,15 @@ class SmoothedTrack:
 class SequenceSmoother:
     """Forward-backward over one store's grid; build once per store, run per video."""
 
-    def __init__(self, grid: StoreGrid, params: SmootherParams, dt: float) -> None:
+    def __init__(
+        self,
+        grid: StoreGrid,
+        params: SmootherParams,
+        dt: float,
+        entrance: tuple[float, float] | None = None,
+    ) -> None:
         self.grid, self.p, self.dt = grid, params, float(dt)
+        self.entrance = entrance
         h = params.n_heading
         self.theta = torch.arange(h, dtype=torch.float32) * (2 * math.pi / h)
         self.dirs = torch.stack([torch.cos(self.theta), torch.sin(self.theta)], 1)  # [H, 2]
@@ -97,6 +122,13 @@ class SequenceSmoother:
         step = p.max_speed_mps * self.dt
         sigma = max(p.motion_sigma_m, 0.5 * res)
         r = math.ceil((step + 2.5 * sigma) / res)
+        self.substeps = 1
+        if p.no_tunnel:
+            # n one-cell moves reach as far as the single kernel's bulk (step + 2 sigma).
+            self.substeps = max(1, math.ceil((step + 2 * p.motion_sigma_m) / res))
+            step = step / self.substeps
+            sigma = max(p.motion_sigma_m / math.sqrt(self.substeps), 0.5 * res)
+            r = 1
         offs = torch.arange(-r, r + 1, dtype=torch.float32) * res
         dy, dx = torch.meshgrid(offs, offs, indexing="ij")
         speeds = torch.linspace(0.0, step, 9)
@@ -128,13 +160,16 @@ class SequenceSmoother:
         return (self.turn_matrix @ a.reshape(h, -1)).reshape(a.shape)
 
     def _move(self, a: torch.Tensor) -> torch.Tensor:
-        out = F.conv2d(a[None], self.kernel, padding=self.pad, groups=a.shape[0])[0]
-        return out * self.free
+        for _ in range(self.substeps):
+            a = F.conv2d(a[None], self.kernel, padding=self.pad, groups=a.shape[0])[0] * self.free
+        return a
 
     def _move_adjoint(self, b: torch.Tensor) -> torch.Tensor:
-        return F.conv2d(
-            (b * self.free)[None], self.kernel_adj, padding=self.pad, groups=b.shape[0]
-        )[0]
+        for _ in range(self.substeps):
+            b = F.conv2d(
+                (b * self.free)[None], self.kernel_adj, padding=self.pad, groups=b.shape[0]
+            )[0]
+        return b
 
     def _emission(self, obs: Observations, t: int) -> torch.Tensor:
         p = self.p
@@ -158,7 +193,35 @@ class SequenceSmoother:
         e = ((w[:, None] * vm).T @ g.reshape(len(w), -1)).reshape(-1, *g.shape[1:]) + p.floor
         zp = torch.from_numpy(obs.zone_prob[t].astype(np.float32))
         zcell = (zp[self.zone_flat].reshape(self.free.shape) + p.zone_floor) ** p.zone_power
-        return e * (zcell * self.free)[None]
+        e = e * (zcell * self.free)[None]
+        w_t = self.evidence_weight(obs, t)
+        if w_t < 1.0:
+            e = (e / torch.clamp(e.max(), min=1e-30)) ** w_t
+        return e
+
+    def repeat_fraction(self, obs: Observations, t: int) -> float:
+        """0 for a new view, 1 for frame t repeating frame t-1 (a cart standing still)."""
+        p = self.p
+        if obs.frame_sim is None or t == 0 or p.repeat_sim_hi <= p.repeat_sim_lo:
+            return 0.0
+        c = float(obs.frame_sim[t])
+        return min(1.0, max(0.0, (c - p.repeat_sim_lo) / (p.repeat_sim_hi - p.repeat_sim_lo)))
+
+    def evidence_weight(self, obs: Observations, t: int) -> float:
+        """How much independent evidence frame t adds: 1 for a new view, less for a repeat."""
+        return 1.0 - self.repeat_fraction(obs, t) * (1.0 - self.p.repeat_min_weight)
+
+    def _step(self, a: torch.Tensor, obs: Observations, t: int) -> torch.Tensor:
+        """Motion from frame t-1 to t. A repeated view also says the cart stood still: without
+        that, tempered evidence would let the motion model spread a long stop over the store."""
+        f = self.repeat_fraction(obs, t)
+        moved = self._move(self._turn(a))
+        return moved if f <= 0.0 else (1.0 - f) * moved + f * a
+
+    def _step_adjoint(self, b: torch.Tensor, obs: Observations, t: int) -> torch.Tensor:
+        f = self.repeat_fraction(obs, t)
+        moved = self._turn(self._move_adjoint(b))
+        return moved if f <= 0.0 else (1.0 - f) * moved + f * b
 
     def run(self, obs: Observations) -> SmoothedTrack:
         """Smoothed pose, zone, zone confidence and position sigma for every frame."""
@@ -174,14 +237,26 @@ class SequenceSmoother:
         if n == 0:
             return out
         with torch.inference_mode():
-            h = self.p.n_heading
-            prior = self.free[None].expand(h, -1, -1).clone()
-            prior /= prior.sum()
+            prior = self._start_prior()
             # Blocks bound memory: each keeps its filtered state; the backward pass stays inside it.
             for s in range(0, n, self.p.block_frames):
                 e_idx = min(n, s + self.p.block_frames)
                 prior = self._block(obs, s, e_idx, prior, out)
         return out
+
+    def _start_prior(self) -> torch.Tensor:
+        """Uniform over free space, plus a share near the entrance when the store has one."""
+        h, p = self.p.n_heading, self.p
+        uniform = self.free / self.free.sum()
+        prior = uniform
+        if self.entrance is not None and p.entrance_prior > 0:
+            ex, ey = self.entrance
+            d2 = (self.gx - ex) ** 2 + (self.gy - ey) ** 2
+            near = torch.exp(-d2 / (2 * p.entrance_sigma_m**2)) * self.free
+            if float(near.sum()) > 0:
+                near = near / near.sum()
+                prior = p.entrance_prior * near + (1 - p.entrance_prior) * uniform
+        return (prior[None] / h).expand(h, -1, -1).clone()
 
     def _block(
         self, obs: Observations, s: int, e: int, prior: torch.Tensor, out: SmoothedTrack
@@ -190,7 +265,7 @@ class SequenceSmoother:
         a = prior
         for t in range(s, e):
             if t > s or s > 0:
-                a = self._move(self._turn(a))
+                a = self._step(a, obs, t)
             a = a * self._emission(obs, t)
             tot = a.sum()
             a = a / tot if tot > 0 else prior.clone()
@@ -204,7 +279,7 @@ class SequenceSmoother:
             g = g / tot if tot > 0 else alphas[t - s]
             self._summarize(g, obs, t, out)
             if t > s:
-                b = self._turn(self._move_adjoint(self._emission(obs, t) * b))
+                b = self._step_adjoint(self._emission(obs, t) * b, obs, t)
                 b = b / torch.clamp(b.max(), min=1e-30)
                 b = torch.where(b < _TINY, 0.0, b)
         return alphas[-1]
