@@ -49,24 +49,28 @@ def prepare_demo(settings: Settings, *, preset: str = "demo", seed: int = 7) -> 
     settings.ensure_dirs()
     upgrade(settings.sqlalchemy_url)
     store_dir = demo_store_dir(settings)
-    if not (store_dir / "manifest.json").is_file():
-        if store_dir.exists():
-            shutil.rmtree(store_dir)
-        _egocart(
-            "demo-store",
-            "generate",
-            "--out",
-            str(store_dir),
-            "--preset",
-            preset,
-            "--seed",
-            str(seed),
-        )
+    manifest = store_dir / "manifest.json"
+    before = manifest.read_bytes() if manifest.is_file() else None
+    if before is None and store_dir.exists():
+        shutil.rmtree(store_dir)
+    # A no-op when the store is there from this generator version; regenerated otherwise.
+    _egocart(
+        "demo-store",
+        "generate",
+        "--out",
+        str(store_dir),
+        "--preset",
+        preset,
+        "--seed",
+        str(seed),
+        "--if-stale",
+    )
+    regenerated = manifest.read_bytes() != before
     url = settings.sqlalchemy_url
     with session_scope(url) as db:
         register_store_dir(db, source_dir=store_dir, stores_root=settings.stores_dir)
         has_model = get_active_model_version(db, store_id=DEMO_STORE) is not None
-    if not has_model:
+    if regenerated or not has_model:
         _egocart("train", "--store", DEMO_STORE, "--data", str(store_dir))
     register_demo_sessions(settings, store_dir)
     register_simulated_sessions(settings, store_dir, seed=seed)

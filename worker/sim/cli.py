@@ -2,13 +2,14 @@
 
 from __future__ import annotations
 
+import json
 import time
 from pathlib import Path
 
 import click
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-from worker.sim.generate import PRESETS, generate
+from worker.sim.generate import GENERATOR_VERSION, PRESETS, generate
 
 
 @click.group(name="demo-store")
@@ -21,8 +22,25 @@ def demo_store() -> None:
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--preset", type=click.Choice(sorted(PRESETS)), default="demo", show_default=True)
 @click.option("--workers", type=int, default=None, help="Render processes (default: the preset's).")
-def generate_cmd(out: Path, seed: int, preset: str, workers: int | None) -> None:
+@click.option(
+    "--if-stale",
+    is_flag=True,
+    help="Do nothing when OUT already holds this preset and seed from this generator version.",
+)
+def generate_cmd(out: Path, seed: int, preset: str, workers: int | None, if_stale: bool) -> None:
     """Write store.json, floor plan, zone map, EgoCart splits, test conditions and session videos."""
+    man_path = out / "manifest.json"
+    if if_stale and man_path.is_file():
+        m = json.loads(man_path.read_text())
+        if (m.get("preset"), m.get("seed"), m.get("generator_version")) == (
+            preset,
+            seed,
+            GENERATOR_VERSION,
+        ):
+            click.echo(f"{out} is up to date (preset {preset}, seed {seed})")
+            return
+    # The manifest is written last: without it a half-written store is never taken as done.
+    man_path.unlink(missing_ok=True)
     t0 = time.perf_counter()
     with Progress(
         TextColumn("[bold]rendering"),

@@ -27,11 +27,18 @@ from backend.trajectories.schema import write_parquet_atomic
 from worker.sim import geometry, routes
 from worker.sim.paths import Planner, Track, drive_waypoints
 from worker.sim.render import Conditions, Figure, Renderer
-from worker.sim.sessions import SHORT, ShopperSim, dwell_and_visits, points_table, session_start
+from worker.sim.sessions import (
+    SHORT,
+    ShopperProfile,
+    ShopperSim,
+    dwell_and_visits,
+    points_table,
+    session_start,
+)
 from worker.sim.store import build_demo_store, write_store_files
 from worker.sim.textures import rng_for
 
-GENERATOR_VERSION = 1
+GENERATOR_VERSION = 2
 CONDITION_NAMES = ("lighting", "occluders", "rearranged")
 
 
@@ -50,15 +57,21 @@ class Preset:
     session_fps: float
     scope: str = "full"
     workers: int = 2
+    # Shopper-like mapping trips added to the train split (diagonals, stops, departments in a
+    # random order): the tours alone only see the store along its aisle lines.
+    train_trips: int = 0
 
 
 PRESETS: dict[str, Preset] = {
     "tiny": Preset("tiny", 160, 120, 2, 1, 240, 90, 1, 5.0, scope="small", workers=1),
-    "demo": Preset("demo", 320, 240, 4, 2, 3000, 1000, 5, 10.0),
-    "egocart": Preset("egocart", 320, 240, 6, 3, 13360, 6171, 6, 10.0),
+    "demo": Preset("demo", 320, 240, 4, 2, 3000, 1000, 5, 10.0, train_trips=6),
+    "egocart": Preset("egocart", 320, 240, 6, 3, 13360, 6171, 6, 10.0, train_trips=6),
 }
 RUN_FPS = 3.0  # EgoCart frames were extracted at 3 fps
 TEST_OFFSETS = (0.15, -0.2, 0.3)  # held-out runs drive a little off the mapping lines
+# Mapping trips: short stops, every few seconds of a stop kept (a still cart adds no new views).
+MAPPING_TRIP = ShopperProfile(4, 7, (1, 2), 3.0, 0.4, 6.0, 0.3, (0.6, 1.1))
+TRIP_STILL_EVERY = 6
 
 
 @dataclass(frozen=True)
@@ -240,6 +253,26 @@ def _runs(
     return runs
 
 
+def _trips(spec: StoreSpec, preset: Preset, seed: int) -> list[tuple[str, Track, np.ndarray]]:
+    """Shopper-like mapping trips (own stop spots and routes, never the sessions' ones)."""
+    if preset.train_trips <= 0:
+        return []
+    sim = ShopperSim(spec, seed + 7919)  # other stop anchors than the sessions' ShopperSim
+    out = []
+    for i in range(preset.train_trips):
+        rng = rng_for("mapping-trip", seed, i)
+        track = sim.plan(rng, MAPPING_TRIP)
+        times = np.arange(0.5 / RUN_FPS, track.duration, 1.0 / RUN_FPS)
+        smp = track.sample(times)
+        still = (np.abs(smp["speed"]) < 1e-3) & (np.abs(smp["turn"]) < 1e-3)
+        k_in_stop = np.zeros(len(times), np.int64)
+        for j in range(1, len(times)):
+            k_in_stop[j] = k_in_stop[j - 1] + 1 if still[j] and still[j - 1] else 0
+        keep = ~still | (k_in_stop % TRIP_STILL_EVERY == 0)
+        out.append((f"trip-{i:02d}", track, times[keep]))
+    return out
+
+
 # --- writers -----------------------------------------------------------------------------------
 
 
@@ -403,11 +436,17 @@ def generate(
     ) -> tuple[list[dict[str, object]], list[FrameJob], list[dict[str, object]]]:
         runs = _runs(planner, spec, pr, seed, split)
         counts = _allocate([tr.duration for _r, tr in runs], target)
+        plans = [
+            (rid, tr, (np.arange(n) + 0.5) * (tr.duration / n))
+            for (rid, tr), n in zip(runs, counts, strict=True)
+        ]
+        if split == "train":
+            plans += _trips(spec, pr, seed)
         frames: list[dict[str, object]] = []
         jobs: list[FrameJob] = []
         run_info = []
-        for (rid, tr), n in zip(runs, counts, strict=True):
-            times = (np.arange(n) + 0.5) * (tr.duration / n)
+        for rid, tr, times in plans:
+            n = len(times)
             smp = tr.sample(times)
             zone = geometry.zone_of(spec, smp["x"], smp["y"])
             rr = rng_for("run-cond", rid, seed)
@@ -419,6 +458,7 @@ def generate(
                     "frames": n,
                     "duration_s": round(tr.duration, 3),
                     "fps": round(n / tr.duration, 4),
+                    "kind": "trip" if rid.startswith("trip") else "tour",
                 }
             )
             for k in range(n):
@@ -524,7 +564,7 @@ def generate(
         },
         "runs": train[2] + test[2],
         "conditions": {
-            "train": "exposure x U(0.92,1.08) per run and x U(0.97,1.03) per frame, white balance +-3% per run, noise sigma 2, motion blur from speed and turn rate, JPEG q92",
+            "train": "tours along every aisle plus shopper-like mapping trips (own stop spots, every 6th frame of a stop kept); exposure x U(0.92,1.08) per run and x U(0.97,1.03) per frame, white balance +-3% per run, noise sigma 2, motion blur from speed and turn rate, JPEG q92",
             "test": "as train (nominal), held-out runs driven 0.15-0.3 m off the mapping lines in the other direction parity",
             "lighting": "exposure log-uniform 0.45-1.7, white balance 0.8-1.2 per channel, noise sigma 5",
             "occluders": "1-3 shoppers or carts 1.2-6 m ahead within +-34 deg of the heading",

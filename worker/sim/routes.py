@@ -46,10 +46,11 @@ def tour(parity: int, offset: float, scope: str = "full") -> list[list[Pt]]:
         legs.append(aisles)
     if scope == "full":
         # back corridor, cross aisle and front corridor, each in the direction the parity gives
+        # (offset too: the cross aisle's centre line is the border of the zones on either side)
         xs = (11.2, 32.5) if parity % 2 == 0 else (32.5, 11.2)
-        legs.append([(xs[0], 21.6), (xs[1], 21.6)])
-        legs.append([(xs[1], 13.4), (xs[0], 13.4)])
-        legs.append([(xs[0], 4.5), (xs[1], 4.5)])
+        legs.append([(xs[0], 21.6 - abs(offset) * 0.5), (xs[1], 21.6 - abs(offset) * 0.5)])
+        legs.append([(xs[1], 13.4 + offset), (xs[0], 13.4 + offset)])
+        legs.append([(xs[0], 4.5 + offset * 0.5), (xs[1], 4.5 + offset * 0.5)])
         for x in MARGINAL_X if parity % 2 == 0 else MARGINAL_X[::-1]:
             legs.append([(x, 3.6), (x, 1.1)])  # into the dead end, then turn around
             legs.append([(x, 3.6)])
