@@ -193,6 +193,10 @@ def _start_server(data_dir: Path) -> tuple[subprocess.Popen[bytes], str, Path]:
         dst.close()
     if settings.duckdb_path.is_file():
         shutil.copy2(settings.duckdb_path, tmp / "analytics.duckdb")
+        # Sessions ingested since the last checkpoint are only in the WAL: DuckDB replays it.
+        wal = settings.duckdb_path.with_name(settings.duckdb_path.name + ".wal")
+        if wal.is_file():
+            shutil.copy2(wal, tmp / "analytics.duckdb.wal")
     if settings.stores_dir.is_dir():
         shutil.copytree(settings.stores_dir, tmp / "stores")
     port = _free_port()
@@ -313,11 +317,14 @@ def bench_load(
     for name, messages in stats.errors.items():
         console.print(f"[red]{name}[/]: {messages[0]}  (x{len(messages)})")
     if mem:
-        first = statistics.mean(mem[: max(1, len(mem) // 5)])
-        last = statistics.mean(mem[-max(1, len(mem) // 5) :])
+        k = max(1, len(mem) // 5)
+        fifths = [statistics.mean(mem[i * k : (i + 1) * k] or mem[-k:]) for i in range(5)]
+        first, last = fifths[0], fifths[-1]
         console.print(
-            f"API memory (RSS): first fifth {first:.0f} MiB, last fifth {last:.0f} MiB, "
-            f"max {max(mem):.0f} MiB, growth {100 * (last - first) / first:+.1f}%"
+            "API memory (RSS, MiB) by fifth of the run: "
+            + ", ".join(f"{m:.0f}" for m in fifths)
+            + f"; max {max(mem):.0f}; growth {100 * (last - first) / first:+.1f}% overall, "
+            f"{100 * (last - fifths[1]) / fifths[1]:+.1f}% after the first fifth (warm-up)"
         )
     ok = total_errors == 0 and worst_p95 <= ANALYTICS_GOAL_P95_MS
     console.print(
