@@ -65,7 +65,7 @@ class Preset:
 PRESETS: dict[str, Preset] = {
     "tiny": Preset("tiny", 160, 120, 2, 1, 240, 90, 1, 5.0, scope="small", workers=1),
     "demo": Preset("demo", 320, 240, 4, 2, 3000, 1000, 5, 10.0, train_trips=6),
-    "egocart": Preset("egocart", 320, 240, 6, 3, 13360, 6171, 6, 10.0, train_trips=6),
+    "egocart": Preset("egocart", 320, 240, 6, 3, 13360, 6171, 6, 10.0),  # the thesis' counts
 }
 RUN_FPS = 3.0  # EgoCart frames were extracted at 3 fps
 TEST_OFFSETS = (0.15, -0.2, 0.3)  # held-out runs drive a little off the mapping lines
