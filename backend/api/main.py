@@ -16,6 +16,7 @@ from fastapi.staticfiles import StaticFiles
 from backend.analytics.db import AnalyticsDB
 from backend.api.security import authorize
 from backend.core.faults import crash_point
+from backend.core.memory import fix_malloc_thresholds
 from backend.core.settings import REPO_ROOT, Settings, get_settings
 from backend.scenes.service import SceneManager
 from backend.sessions.service import ingest_written_sessions
@@ -85,6 +86,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
 
     @asynccontextmanager
     async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+        fix_malloc_thresholds()  # flat memory under uploads (backend/core/memory.py)
         settings.ensure_dirs()
         _discard_interrupted_uploads(settings)
         analytics = AnalyticsDB(settings.duckdb_path)
