@@ -29,6 +29,7 @@ import httpx
 from backend.core.settings import get_settings
 
 ANALYTICS_GOAL_P95_MS = 500.0
+MEMORY_FLAT_PCT = 5.0
 
 
 @dataclass
@@ -326,8 +327,15 @@ def bench_load(
             + f"; max {max(mem):.0f}; growth {100 * (last - first) / first:+.1f}% overall, "
             f"{100 * (last - fifths[1]) / fifths[1]:+.1f}% after the first fifth (warm-up)"
         )
-    ok = total_errors == 0 and worst_p95 <= ANALYTICS_GOAL_P95_MS
+    flat = True
+    if mem:
+        # Flat: after the first fifth (DuckDB's buffers and the pooled connections warm up), the
+        # last fifth's mean RSS is within MEMORY_FLAT_PCT of the second fifth's.
+        flat = 100 * (fifths[-1] - fifths[1]) / fifths[1] <= MEMORY_FLAT_PCT
+    ok = total_errors == 0 and worst_p95 <= ANALYTICS_GOAL_P95_MS and flat
     console.print(
         f"errors: {total_errors}; worst analytics p95: {worst_p95:.0f} ms "
-        f"(goal <= {ANALYTICS_GOAL_P95_MS:.0f} ms): {'PASS' if ok else 'FAIL'}"
+        f"(goal <= {ANALYTICS_GOAL_P95_MS:.0f} ms); memory "
+        f"{'flat' if flat else 'growing'} (goal: within {MEMORY_FLAT_PCT:g}% after warm-up): "
+        f"{'PASS' if ok else 'FAIL'}"
     )
