@@ -173,6 +173,11 @@ def get_stops(
     return stops(analytics, f, geo, min_stop_s=min_stop_s)
 
 
+def _check_periods(a_from: date, a_to: date, b_from: date, b_to: date) -> None:
+    if a_from > a_to or b_from > b_to:
+        raise HTTPException(422, "each period must end on or after its start")
+
+
 @router.get("/compare", response_model=CompareResult)
 def get_compare(
     f: Filters,
@@ -185,8 +190,7 @@ def get_compare(
     min_visit_s: MinVisit = DEFAULT_MIN_VISIT_S,
 ) -> CompareResult:
     """Dwell and headline figures of period A and period B side by side (B minus A)."""
-    if a_from > a_to or b_from > b_to:
-        raise HTTPException(422, "each period must end on or after its start")
+    _check_periods(a_from, a_to, b_from, b_to)
     return compare(analytics, f, geo, a=(a_from, a_to), b=(b_from, b_to), min_visit_s=min_visit_s)
 
 
@@ -244,8 +248,7 @@ def get_export_compare(
     min_visit_s: MinVisit = DEFAULT_MIN_VISIT_S,
 ) -> StreamingResponse:
     """The period comparison per zone (A, B, B minus A) as CSV or Parquet."""
-    if a_from > a_to or b_from > b_to:
-        raise HTTPException(422, "each period must end on or after its start")
+    _check_periods(a_from, a_to, b_from, b_to)
     batches = compare_batches(
         analytics, f, geo, a=(a_from, a_to), b=(b_from, b_to), min_visit_s=min_visit_s
     )
