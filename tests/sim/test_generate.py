@@ -15,8 +15,9 @@ import pytest
 from backend.stores.spec import StoreSpec
 from backend.trajectories.schema import POINT_SCHEMA
 from worker.sim import geometry
-from worker.sim.generate import generate
+from worker.sim.generate import generate, generate_sessions
 from worker.sim.render import Renderer
+from worker.sim.store import aisle_centre_x, build_demo_store, zone_for_aisle
 
 
 def _split_files(root: Path) -> list[Path]:
@@ -167,3 +168,26 @@ def test_same_seed_same_bytes(tiny_store: Path, tmp_path: Path) -> None:
     again = tmp_path / "again"
     generate(again, seed=7, preset="tiny")
     assert _digest(again) == _digest(tiny_store)
+
+
+def test_more_sessions_are_new_shoppers_in_the_same_store(tiny_store: Path, tmp_path: Path) -> None:
+    out = tmp_path / "more"
+    metas = generate_sessions(out, seed=7, preset="tiny", first=100, count=1, workers=1)
+    assert [m["session_id"] for m in metas] == ["gt-7-100"]
+    assert (out / "store.json").read_bytes() == (tiny_store / "store.json").read_bytes()
+    new = pq.read_table(out / "sessions" / "gt-7-100" / "trajectory.parquet").to_pandas()
+    own = pq.read_table(tiny_store / "sessions" / "gt-7-000" / "trajectory.parquet").to_pandas()
+    assert len(new) == metas[0]["frame_count"]
+    assert len(new) != len(own) or not np.allclose(new["x"], own["x"])
+
+
+def test_no_zone_border_runs_down_a_walkway() -> None:
+    """Carts drive along the cross aisle and the front walkway: each lies inside one zone per
+    aisle column, so the ground-truth zone cannot flip with a few centimetres of the path."""
+    spec = build_demo_store()
+    for col in range(7):
+        x = np.full(20, aisle_centre_x(col))
+        cross = geometry.zone_of(spec, x, np.linspace(12.5, 14.3, 20))
+        assert set(cross.tolist()) == {zone_for_aisle(0, col)}
+    front = geometry.zone_of(spec, np.full(20, 15.0), np.linspace(3.1, 4.9, 20))
+    assert set(front.tolist()) == {0}

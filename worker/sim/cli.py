@@ -4,12 +4,14 @@ from __future__ import annotations
 
 import json
 import time
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 
 import click
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-from worker.sim.generate import GENERATOR_VERSION, PRESETS, generate
+from worker.sim.generate import GENERATOR_VERSION, PRESETS, generate, generate_sessions
 
 
 @click.group(name="demo-store")
@@ -42,6 +44,42 @@ def generate_cmd(out: Path, seed: int, preset: str, workers: int | None, if_stal
     # The manifest is written last: without it a half-written store is never taken as done.
     man_path.unlink(missing_ok=True)
     t0 = time.perf_counter()
+    with _bar() as progress:
+        man = generate(out, seed=seed, preset=preset, workers=workers, progress=progress)
+    counts = man["counts"]
+    click.echo(f"wrote {out} in {time.perf_counter() - t0:.1f} s: {counts}")
+
+
+@demo_store.command(name="sessions")
+@click.option("--out", "out", type=click.Path(file_okay=False, path_type=Path), required=True)
+@click.option("--seed", type=int, default=0, show_default=True, help="The demo store's seed.")
+@click.option("--preset", type=click.Choice(sorted(PRESETS)), default="demo", show_default=True)
+@click.option("--first", type=int, default=100, show_default=True, help="Number of the first one.")
+@click.option("--count", type=int, default=8, show_default=True)
+@click.option("--workers", type=int, default=None, help="Render processes (default: the preset's).")
+def sessions_cmd(
+    out: Path, seed: int, preset: str, first: int, count: int, workers: int | None
+) -> None:
+    """More shopper sessions (video + ground truth) beside the demo's own, for held-out checks:
+    `egocart bench localization --data OUT --model M --conditions '' --sessions N` measures them."""
+    t0 = time.perf_counter()
+    with _bar() as progress:
+        metas = generate_sessions(
+            out,
+            seed=seed,
+            preset=preset,
+            first=first,
+            count=count,
+            workers=workers,
+            progress=progress,
+        )
+    click.echo(
+        f"wrote {len(metas)} sessions to {out / 'sessions'} in {time.perf_counter() - t0:.1f} s"
+    )
+
+
+@contextmanager
+def _bar() -> Iterator[Callable[[int, int], None]]:
     with Progress(
         TextColumn("[bold]rendering"),
         BarColumn(),
@@ -54,6 +92,4 @@ def generate_cmd(out: Path, seed: int, preset: str, workers: int | None, if_stal
         def progress(done: int, total: int) -> None:
             bar.update(task, completed=done, total=total)
 
-        man = generate(out, seed=seed, preset=preset, workers=workers, progress=progress)
-    counts = man["counts"]
-    click.echo(f"wrote {out} in {time.perf_counter() - t0:.1f} s: {counts}")
+        yield progress

@@ -38,7 +38,7 @@ from worker.sim.sessions import (
 from worker.sim.store import build_demo_store, write_store_files
 from worker.sim.textures import rng_for
 
-GENERATOR_VERSION = 2
+GENERATOR_VERSION = 3
 CONDITION_NAMES = ("lighting", "occluders", "rearranged")
 
 
@@ -575,6 +575,50 @@ def generate(
     }
     (out / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
     return manifest
+
+
+def generate_sessions(
+    out: Path,
+    seed: int = 0,
+    preset: str = "demo",
+    first: int = 100,
+    count: int = 8,
+    workers: int | None = None,
+    progress: Callable[[int, int], None] | None = None,
+    start_date: dt.date = dt.date(2024, 3, 4),
+    days: int = 7,
+) -> list[dict[str, object]]:
+    """More shopper sessions of the same store and seed, numbered from ``first`` (the demo's own
+    are 0..sessions-1), with store.json beside them: held-out material for measuring dwell."""
+    pr = PRESETS[preset]
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    spec = write_store_files(build_demo_store(), out)
+    sim = ShopperSim(spec, seed)
+    plans = []
+    for i in range(first, first + count):
+        rng = rng_for("gt-session", seed, i)
+        track = sim.plan(rng, SHORT)
+        plans.append(
+            (f"gt-{seed}-{i:03d}", session_start(rng, start_date, days, track.duration), track)
+        )
+    total = sum(len(np.arange(0.0, tr.duration, 1.0 / pr.session_fps)) for _s, _st, tr in plans)
+    done = 0
+
+    def tick(n: int) -> None:
+        nonlocal done
+        done += n
+        if progress:
+            progress(done, total)
+
+    pool = Pool(spec, pr, seed, workers or pr.workers)
+    try:
+        return [
+            _write_session(out / "sessions" / sid, spec, sid, start, tr, pr, pool, seed, tick)
+            for sid, start, tr in plans
+        ]
+    finally:
+        pool.close()
 
 
 def ensure_demo_store(

@@ -46,7 +46,7 @@ def tour(parity: int, offset: float, scope: str = "full") -> list[list[Pt]]:
         legs.append(aisles)
     if scope == "full":
         # back corridor, cross aisle and front corridor, each in the direction the parity gives
-        # (offset too: the cross aisle's centre line is the border of the zones on either side)
+        # (offset too: held-out runs drive a little off the mapping lines)
         xs = (11.2, 32.5) if parity % 2 == 0 else (32.5, 11.2)
         legs.append([(xs[0], 21.6 - abs(offset) * 0.5), (xs[1], 21.6 - abs(offset) * 0.5)])
         legs.append([(xs[1], 13.4 + offset), (xs[0], 13.4 + offset)])

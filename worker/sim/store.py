@@ -27,8 +27,13 @@ GONDOLA_DEPTH = 0.9
 AISLE_WIDTH = 1.8
 PITCH = GONDOLA_DEPTH + AISLE_WIDTH
 BLOCKS = ((5.0, 12.4), (14.4, 20.8))  # y extents of the lower and upper gondola blocks
-ZONE_SPLIT_Y = 13.4  # lower aisle zones below, upper above
-FRONT_Y = 4.0  # front strip (entrance, checkouts, marginal area) below this
+WALL_SHELF_SPLIT_Y = 13.4  # right-wall shelves: lower block's departments below, upper above
+# Zone borders lie on shelf lines, never down the middle of a walkway: a border along a walkway's
+# centre line makes even the ground-truth zone flip with a few centimetres of the cart's path.
+# The front walkway (checkouts to the aisle mouths) belongs to the front strip, the cross aisle to
+# the lower block's aisles; each aisle zone spans gondola centre to gondola centre.
+FRONT_Y = BLOCKS[0][0]  # front strip (entrance, checkouts, marginal area) below the aisle mouths
+ZONE_SPLIT_Y = BLOCKS[1][0]  # lower aisle zones (with the cross aisle) below, upper above
 OPEN_X = 10.5  # open area left of this
 
 # id, zone name, department, colour (a qualitative palette in the spirit of thesis figure 4.4)
@@ -151,7 +156,9 @@ def _obstacles() -> list[Obstacle]:
                 )
             )
     # wall shelves: right wall (per block), top wall (per upper aisle), produce coolers on the left
-    for block, (y0, y1) in enumerate(((BLOCKS[0][0], ZONE_SPLIT_Y), (ZONE_SPLIT_Y, h - t - 0.6))):
+    for block, (y0, y1) in enumerate(
+        ((BLOCKS[0][0], WALL_SHELF_SPLIT_Y), (WALL_SHELF_SPLIT_Y, h - t - 0.6))
+    ):
         obs.append(
             Obstacle(
                 kind="shelf",
