@@ -310,7 +310,7 @@ def bench_localization(
         best = min(single)
         sm = rows[-1]
         console.print(
-            f"smoother / best single-frame mean position error = {sm['pos_mean_m'] / best:.2f} "
+            f"smoother / best single-frame mean position error = {sm['pos_mean_m'] / best:.3f} "
             f"(target ≤ 0.50); smoother zone accuracy {sm['zone_acc_pct']:.1f}% (target ≥ 98%)"
         )
         result["conditions"][cond] = {

@@ -39,7 +39,10 @@ class SmootherParams:
     kappa_ret: float = 4.0
     w_reg: float = 0.5
     w_ret: float = 0.5
-    retrieval_temperature: float = 0.02  # softmax temperature over cosine similarities
+    # Softmax temperature over the candidates' cosine similarities. 0.01 chosen on 8 validation
+    # sessions of the demo store (never the bench's test runs or demo sessions): mean position
+    # error 0.42 -> 0.40 m against 0.02 (0.005: 0.40, 0.015: 0.41).
+    retrieval_temperature: float = 0.01
     floor: float = 1e-3  # uniform part of the emission: an outlier frame never zeroes the truth
     zone_power: float = 0.5
     zone_floor: float = 0.02
