@@ -13,6 +13,7 @@ from __future__ import annotations
 import ctypes
 import ctypes.util
 import logging
+from typing import Any
 
 log = logging.getLogger("egocart.memory")
 
@@ -20,15 +21,20 @@ M_MMAP_THRESHOLD = -3  # glibc's mallopt parameter number
 MMAP_THRESHOLD_BYTES = 128 * 1024  # glibc's default starting value
 
 
+def _libc_function(name: str) -> Any:
+    lib = ctypes.util.find_library("c")
+    if not lib:
+        return None
+    try:
+        return getattr(ctypes.CDLL(lib), name)
+    except (OSError, AttributeError):
+        return None
+
+
 def fix_malloc_thresholds() -> bool:
     """Fix glibc's mmap threshold; False where the C library is not glibc (nothing to do)."""
-    name = ctypes.util.find_library("c")
-    if not name:
-        return False
-    try:
-        libc = ctypes.CDLL(name)
-        mallopt = libc.mallopt
-    except (OSError, AttributeError):
+    mallopt = _libc_function("mallopt")
+    if mallopt is None:
         return False
     mallopt.argtypes = [ctypes.c_int, ctypes.c_int]
     mallopt.restype = ctypes.c_int
@@ -36,3 +42,15 @@ def fix_malloc_thresholds() -> bool:
     if not ok:
         log.debug("mallopt(M_MMAP_THRESHOLD) refused")
     return ok
+
+
+def release_free_memory() -> bool:
+    """Hand the heap's free pages back to the OS (glibc malloc_trim), e.g. after a large cache
+    was dropped; False where the C library has no malloc_trim."""
+    trim = _libc_function("malloc_trim")
+    if trim is None:
+        return False
+    trim.argtypes = [ctypes.c_size_t]
+    trim.restype = ctypes.c_int
+    trim(0)
+    return True

@@ -59,6 +59,9 @@ class Settings(BaseSettings):
     )
     login_rate_per_minute: int = Field(5, ge=1, description="Login attempts per user and IP")
     ingest_poll_seconds: float = Field(1.0, gt=0)
+    analytics_recycle_queries: int = Field(
+        5000, ge=0, description="reopen DuckDB after this many cursors (frees its memory); 0: never"
+    )
     fault_at: str = Field(
         "", description="Crash tests only: SIGKILL at this stage (see core/faults.py)"
     )

@@ -217,3 +217,49 @@ def test_ingest_many_pipelines_batches_and_keeps_those_before_a_failure(
         rows = cur.execute(CONSISTENCY_SQL).fetchall()
     assert [r[0] for r in rows] == ["a", "b", "c", "d", "e"]
     assert all(len(set(r[1:6])) == 1 for r in rows)
+
+
+def test_the_connection_is_reopened_under_load_and_answers_stay_the_same(
+    db: AnalyticsDB, tmp_path: Path, geometry: StoreGeometry
+) -> None:
+    """A long-running API reopens its DuckDB connection now and then (DuckDB keeps memory after
+    joins): readers and a writer running meanwhile get the same answers and no errors."""
+    db.recycle_after = 40
+    first = write_parquet_atomic(
+        session_table("s1", [(*zone_centre(0), 60.0), (*zone_centre(3), 30.0)]),
+        tmp_path / "s1.parquet",
+    )
+    db.ingest_session(first, "s1")
+    expected = {z.zone_id: z.total_s for z in dwell(db, F, geometry).zones if z.visits}
+    problems: list[str] = []
+
+    def reader() -> None:
+        for _ in range(60):
+            try:
+                got = {z.zone_id: z.total_s for z in dwell(db, F, geometry).zones if z.visits}
+                with db.cursor() as outer, db.cursor() as inner:  # nested cursors never wait
+                    n = outer.execute("SELECT count(*) FROM points").fetchone()
+                    assert inner.execute("SELECT count(*) FROM points").fetchone() == n
+            except Exception as exc:
+                problems.append(repr(exc))
+                return
+            if got != expected:
+                problems.append(f"dwell {got} != {expected}")
+
+    def writer() -> None:
+        for _ in range(10):
+            try:
+                db.ingest_session(first, "s1")  # the same version again: answers unchanged
+            except Exception as exc:
+                problems.append(repr(exc))
+
+    threads = [threading.Thread(target=reader) for _ in range(4)]
+    threads.append(threading.Thread(target=writer))
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join(timeout=120)
+    assert problems == []
+    assert db.recycles >= 2
+    with db.cursor() as cur:
+        assert cur.execute("SELECT count(*) FROM ingested_sessions").fetchone() == (1,)
