@@ -163,12 +163,12 @@ class AnalyticsDB:
     # DuckDB 2.0 keeps native memory after queries with joins (about 1.7 kB each, measured: a
     # loop of joins on one connection grows the process's malloc heap by 10-30 MiB over tens of
     # thousands of queries, and closing the connection frees it all). Long-running readers would
-    # grow for hours, so the connection is reopened after this many cursors (0: never). A reopen
+    # grow for hours, so the connection is reopened after `recycle_after` cursors (0: never). A reopen
     # waits for cursors in flight (at most RECYCLE_WAIT_S, else it retries later).
-    recycle_after: int = 5000
     RECYCLE_WAIT_S = 2.0
 
-    def __init__(self, path: Path | str) -> None:
+    def __init__(self, path: Path | str, *, recycle_after: int = 5000) -> None:
+        self.recycle_after = recycle_after
         self.path = Path(path) if str(path) != ":memory:" else path
         if isinstance(self.path, Path):
             self.path.parent.mkdir(parents=True, exist_ok=True)

@@ -89,8 +89,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         fix_malloc_thresholds()  # flat memory under uploads (backend/core/memory.py)
         settings.ensure_dirs()
         _discard_interrupted_uploads(settings)
-        analytics = AnalyticsDB(settings.duckdb_path)
-        analytics.recycle_after = settings.analytics_recycle_queries
+        analytics = AnalyticsDB(
+            settings.duckdb_path, recycle_after=settings.analytics_recycle_queries
+        )
         if settings.fault_at == "ingest":
             analytics.ingest_hooks = (lambda _cur, _sid: crash_point("ingest", "ingest"),)
         app.state.analytics = analytics

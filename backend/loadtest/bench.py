@@ -317,21 +317,21 @@ def bench_load(
     console.print(table)
     for name, messages in stats.errors.items():
         console.print(f"[red]{name}[/]: {messages[0]}  (x{len(messages)})")
+    flat = True
     if mem:
         k = max(1, len(mem) // 5)
         fifths = [statistics.mean(mem[i * k : (i + 1) * k] or mem[-k:]) for i in range(5)]
         first, last = fifths[0], fifths[-1]
+        # Flat: after the first fifth (DuckDB's buffers and the pooled connections warm up), the
+        # last fifth's mean RSS is within MEMORY_FLAT_PCT of the second fifth's.
+        after_warmup = 100 * (last - fifths[1]) / fifths[1]
+        flat = after_warmup <= MEMORY_FLAT_PCT
         console.print(
             "API memory (RSS, MiB) by fifth of the run: "
             + ", ".join(f"{m:.0f}" for m in fifths)
             + f"; max {max(mem):.0f}; growth {100 * (last - first) / first:+.1f}% overall, "
-            f"{100 * (last - fifths[1]) / fifths[1]:+.1f}% after the first fifth (warm-up)"
+            f"{after_warmup:+.1f}% after the first fifth (warm-up)"
         )
-    flat = True
-    if mem:
-        # Flat: after the first fifth (DuckDB's buffers and the pooled connections warm up), the
-        # last fifth's mean RSS is within MEMORY_FLAT_PCT of the second fifth's.
-        flat = 100 * (fifths[-1] - fifths[1]) / fifths[1] <= MEMORY_FLAT_PCT
     ok = total_errors == 0 and worst_p95 <= ANALYTICS_GOAL_P95_MS and flat
     console.print(
         f"errors: {total_errors}; worst analytics p95: {worst_p95:.0f} ms "

@@ -12,7 +12,7 @@ import json
 import multiprocessing as mp
 import os
 import shutil
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -408,6 +408,40 @@ def _write_session(
 # --- entry points --------------------------------------------------------------------------------
 
 
+SessionPlan = tuple[str, dt.datetime, Track]
+
+
+def _plan_sessions(
+    sim: ShopperSim, seed: int, numbers: Iterable[int], start_date: dt.date, days: int
+) -> list[SessionPlan]:
+    """Session id, start time and track of shopper session number i (gt-SEED-iii) per number."""
+    plans = []
+    for i in numbers:
+        rng = rng_for("gt-session", seed, i)
+        track = sim.plan(rng, SHORT)
+        plans.append(
+            (f"gt-{seed}-{i:03d}", session_start(rng, start_date, days, track.duration), track)
+        )
+    return plans
+
+
+def _session_frames(preset: Preset, plans: Sequence[SessionPlan]) -> int:
+    return sum(len(np.arange(0.0, tr.duration, 1.0 / preset.session_fps)) for _s, _st, tr in plans)
+
+
+def _ticker(total: int, progress: Callable[[int, int], None] | None) -> Callable[[int], None]:
+    """A callback that adds rendered frames and reports (done, total) to ``progress``."""
+    done = 0
+
+    def tick(n: int) -> None:
+        nonlocal done
+        done += n
+        if progress:
+            progress(done, total)
+
+    return tick
+
+
 def generate(
     out: Path,
     seed: int = 0,
@@ -503,22 +537,10 @@ def generate(
 
     train = frames_for("train", pr.train_frames)
     test = frames_for("test", pr.test_frames)
-    sessions = []
-    for i in range(pr.sessions):
-        sid = f"gt-{seed}-{i:03d}"
-        rng = rng_for("gt-session", seed, i)
-        track = sim.plan(rng, SHORT)
-        sessions.append((sid, session_start(rng, start_date, days, track.duration), track))
+    sessions = _plan_sessions(sim, seed, range(pr.sessions), start_date, days)
     total = len(train[1]) + len(test[1]) * (1 + len(CONDITION_NAMES))
-    total += sum(len(np.arange(0.0, tr.duration, 1.0 / pr.session_fps)) for _s, _st, tr in sessions)
-    done = 0
-
-    def tick(n: int) -> None:
-        nonlocal done
-        done += n
-        if progress:
-            progress(done, total)
-
+    total += _session_frames(pr, sessions)
+    tick = _ticker(total, progress)
     pool = Pool(spec, pr, seed, nworkers)
     try:
         _write_split(out / "train_set", "train_set.txt", spec, train[0], train[1], pool, tick)
@@ -595,22 +617,8 @@ def generate_sessions(
     out.mkdir(parents=True, exist_ok=True)
     spec = write_store_files(build_demo_store(), out)
     sim = ShopperSim(spec, seed)
-    plans = []
-    for i in range(first, first + count):
-        rng = rng_for("gt-session", seed, i)
-        track = sim.plan(rng, SHORT)
-        plans.append(
-            (f"gt-{seed}-{i:03d}", session_start(rng, start_date, days, track.duration), track)
-        )
-    total = sum(len(np.arange(0.0, tr.duration, 1.0 / pr.session_fps)) for _s, _st, tr in plans)
-    done = 0
-
-    def tick(n: int) -> None:
-        nonlocal done
-        done += n
-        if progress:
-            progress(done, total)
-
+    plans = _plan_sessions(sim, seed, range(first, first + count), start_date, days)
+    tick = _ticker(_session_frames(pr, plans), progress)
     pool = Pool(spec, pr, seed, workers or pr.workers)
     try:
         return [
