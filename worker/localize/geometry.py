@@ -1,4 +1,11 @@
-"""Free-space and zone grids rasterized from a StoreSpec (the smoother's state space)."""
+"""Free-space and zone grids rasterized from a StoreSpec (the smoother's state space).
+
+The zone raster is the smoother's state space, not a zone label: it counts every cell a zone
+polygon touches (cv2.fillPoly, conservative at borders) and gives free cells outside all zones
+their nearest zone, so every cell has a class. Reported zones come from the exact rule in
+``backend.domain.zones`` (re-exported here as ``zone_of_points``; ``Localizer.smooth`` relabels
+with it), the same function that labels the ground truth.
+"""
 
 from __future__ import annotations
 
@@ -8,6 +15,7 @@ import cv2
 import numpy as np
 from scipy import ndimage
 
+from backend.domain.zones import zone_of_points as zone_of_points
 from backend.stores.spec import StoreSpec
 
 _SHIFT = 4  # fixed-point bits for cv2.fillPoly, so polygon corners keep sub-cell precision
@@ -90,31 +98,6 @@ def rasterize(store: StoreSpec, res: float = 0.5) -> StoreGrid:
     else:
         zone[:] = 0
     return StoreGrid(res=res, free=free, zone=zone.astype(np.int16), n_zones=len(store.zones))
-
-
-def _inside(poly: np.ndarray, xy: np.ndarray) -> np.ndarray:
-    """Even-odd ray casting of points [N, 2] against one polygon [M, 2], vectorized over both."""
-    x, y = xy[:, 0:1], xy[:, 1:2]
-    x0, y0 = poly[:, 0][None], poly[:, 1][None]
-    x1, y1 = np.roll(poly[:, 0], -1)[None], np.roll(poly[:, 1], -1)[None]
-    crosses = (y0 > y) != (y1 > y)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        xi = x0 + (y - y0) * (x1 - x0) / (y1 - y0)
-    return (crosses & (x < xi)).sum(axis=1) % 2 == 1
-
-
-def zone_of_points(store: StoreSpec, xy: np.ndarray) -> np.ndarray:
-    """Zone id of each point by exact polygon test (first zone in id order); -1 outside all."""
-    xy = np.asarray(xy, np.float64).reshape(-1, 2)
-    out = np.full(len(xy), -1, np.int16)
-    for z in sorted(store.zones, key=lambda z: z.id):
-        free = out < 0
-        if not free.any():
-            break
-        hit = _inside(np.asarray(z.polygon, np.float64), xy[free])
-        idx = np.nonzero(free)[0][hit]
-        out[idx] = z.id
-    return out
 
 
 def inside_obstacle(store: StoreSpec, xy: np.ndarray) -> np.ndarray:

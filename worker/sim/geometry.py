@@ -1,8 +1,10 @@
-"""Pure-numpy geometry over a StoreSpec: point-in-polygon, free space, zone lookup, rasters.
+"""Pure-numpy geometry over a StoreSpec: free space, obstacle distance, rasters (zones: domain).
 
 Anyone may import this (localization smoother, analytics, tests): it needs only numpy
-and the StoreSpec contract. Grids are indexed ``[iy, ix]`` with ``iy = floor(y / cell)``
-and ``ix = floor(x / cell)``, i.e. row 0 is the bottom of the store (y = 0), unlike images.
+and the StoreSpec contract. Zone membership is ``backend.domain.zones`` (re-exported here as
+``zone_of`` / ``points_in_polygon``); ``zone_grid`` samples it at cell centres. Grids are
+indexed ``[iy, ix]`` with ``iy = floor(y / cell)`` and ``ix = floor(x / cell)``, i.e. row 0 is
+the bottom of the store (y = 0), unlike images.
 """
 
 from __future__ import annotations
@@ -12,34 +14,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from backend.domain.zones import points_in_polygon as points_in_polygon
+from backend.domain.zones import zone_of as zone_of
 from backend.stores.spec import StoreSpec
 
 Poly = Sequence[tuple[float, float]]
-
-
-def points_in_polygon(xs: np.ndarray, ys: np.ndarray, polygon: Poly) -> np.ndarray:
-    """Even-odd rule for many points against one polygon (bounding-box prefiltered)."""
-    xs = np.asarray(xs, dtype=np.float64)
-    ys = np.asarray(ys, dtype=np.float64)
-    pts = np.asarray(polygon, dtype=np.float64)
-    out = np.zeros(xs.shape, dtype=bool)
-    lo, hi = pts.min(axis=0), pts.max(axis=0)
-    sel = (xs >= lo[0]) & (xs <= hi[0]) & (ys >= lo[1]) & (ys <= hi[1])
-    if not sel.any():
-        return out
-    px, py = xs[sel], ys[sel]
-    inside = np.zeros(px.shape, dtype=bool)
-    n = len(pts)
-    for i in range(n):
-        x0, y0 = pts[i]
-        x1, y1 = pts[(i + 1) % n]
-        if y0 == y1:
-            continue
-        crosses = (y0 > py) != (y1 > py)
-        xint = x0 + (py - y0) * (x1 - x0) / (y1 - y0)
-        inside ^= crosses & (px < xint)
-    out[sel] = inside
-    return out
 
 
 def distance_to_polygon_edges(xs: np.ndarray, ys: np.ndarray, polygon: Poly) -> np.ndarray:
@@ -82,17 +61,6 @@ def blocked(spec: StoreSpec, xs: np.ndarray, ys: np.ndarray, margin_m: float = 0
 def is_free(spec: StoreSpec, x: float, y: float, margin_m: float = 0.0) -> bool:
     """Whether one point is on the floor and not inside (or within margin of) an obstacle."""
     return not bool(blocked(spec, np.array([x]), np.array([y]), margin_m)[0])
-
-
-def zone_of(spec: StoreSpec, xs: np.ndarray, ys: np.ndarray) -> np.ndarray:
-    """Zone id of each point (first zone in id order that contains it), -1 outside all zones."""
-    xs = np.asarray(xs, dtype=np.float64)
-    ys = np.asarray(ys, dtype=np.float64)
-    out = np.full(xs.shape, -1, dtype=np.int16)
-    for z in sorted(spec.zones, key=lambda z: z.id):
-        hit = (out < 0) & points_in_polygon(xs, ys, z.polygon)
-        out[hit] = z.id
-    return out
 
 
 @dataclass(frozen=True)
