@@ -1,4 +1,4 @@
-"""Video decoding at a sampling rate (OpenCV); only sampled frames are converted to pixels."""
+"""Sampled frames for the model, collected from the one sampler in worker.video.decode."""
 
 from __future__ import annotations
 
@@ -10,6 +10,7 @@ import cv2
 import numpy as np
 
 from worker.localize.errors import LocalizationError
+from worker.video.decode import DecodeError, iter_sampled_frames, open_video
 
 
 @dataclass
@@ -20,47 +21,31 @@ class DecodedVideo:
     video_fps: float
 
 
+def resize_for_model(img: np.ndarray, resize_hw: tuple[int, int] | None) -> np.ndarray:
+    if resize_hw is None or img.shape[:2] == resize_hw:
+        return img
+    return cv2.resize(img, (resize_hw[1], resize_hw[0]), interpolation=cv2.INTER_AREA)
+
+
 def decode_sampled(
     path: Path,
     sample_fps: float,
     resize_hw: tuple[int, int] | None = None,
     progress: Callable[[float], None] | None = None,
 ) -> DecodedVideo:
-    """Decode `path`, keeping one frame per 1/sample_fps seconds (grab skips the rest cheaply)."""
-    if not Path(path).exists():
-        raise LocalizationError(f"video not found: {path}")
-    cap = cv2.VideoCapture(str(path))
-    if not cap.isOpened():
-        raise LocalizationError(f"cannot open video {path}: not a readable video file")
-    fps = float(cap.get(cv2.CAP_PROP_FPS) or 0.0)
-    if not np.isfinite(fps) or fps <= 0 or fps > 1000:
-        raise LocalizationError(f"video {path} reports no usable frame rate")
-    total = int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
-    frames: list[np.ndarray] = []
-    idx: list[int] = []
-    i = 0
-    next_slot = 0
+    """Decode `path` at `sample_fps` (see worker.video.decode for the sampling rule)."""
     try:
-        while True:
-            if not cap.grab():
-                break
-            slot = int(np.floor(i / fps * sample_fps + 1e-9))
-            if slot >= next_slot:
-                ok, img = cap.retrieve()
-                if not ok or img is None:
-                    break
-                if resize_hw is not None and img.shape[:2] != resize_hw:
-                    img = cv2.resize(
-                        img, (resize_hw[1], resize_hw[0]), interpolation=cv2.INTER_AREA
-                    )
-                frames.append(img)
-                idx.append(i)
-                next_slot = slot + 1
-                if progress is not None and total > 0 and len(idx) % 25 == 0:
-                    progress(min(1.0, i / total))
-            i += 1
-    finally:
+        cap, fps, total = open_video(Path(path))
         cap.release()
+        frames: list[np.ndarray] = []
+        idx: list[int] = []
+        for i, _t, img in iter_sampled_frames(Path(path), sample_fps):
+            frames.append(resize_for_model(img, resize_hw))
+            idx.append(i)
+            if progress is not None and total > 0 and len(idx) % 25 == 0:
+                progress(min(1.0, i / total))
+    except DecodeError as exc:
+        raise LocalizationError(str(exc)) from exc
     if not frames:
         raise LocalizationError(f"video {path} has no decodable frames")
     fi = np.asarray(idx, np.int64)

@@ -1,50 +1,79 @@
-"""Decode a video at a sampling rate, yielding (frame index, seconds, BGR frame)."""
+"""The one frame sampler and the one decoder every stage uses.
+
+Rule: frame `i` of a video at `fps` is kept when it is the first frame of its sampling slot,
+slot(i) = floor(i * sample_fps / fps). So the kept frames are the first of every 1/sample_fps
+seconds, decided from the frame index alone (no frame count needed, which containers often
+get wrong). Localization, training, the playback frames and face detection all go through
+`is_sampled` (via `iter_sampled_frames` or `sample_indices`), so trajectory points and
+playback images are the same frames.
+"""
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterator
 from pathlib import Path
 
 import cv2
 import numpy as np
 
+_EPS = 1e-9
+
+
+class DecodeError(ValueError):
+    """The video cannot be opened or decoded; the message says why."""
+
+
+def _slot(index: int, fps: float, sample_fps: float) -> int:
+    return math.floor(index * sample_fps / fps + _EPS)
+
+
+def is_sampled(index: int, fps: float, sample_fps: float) -> bool:
+    """Whether source frame `index` is kept when sampling a `fps` video at `sample_fps`."""
+    if fps <= 0 or sample_fps <= 0:
+        raise ValueError(f"frame rates must be positive (fps={fps}, sample_fps={sample_fps})")
+    if index <= 0:
+        return index == 0
+    return _slot(index, fps, sample_fps) > _slot(index - 1, fps, sample_fps)
+
 
 def sample_indices(fps: float, frame_count: int, sample_fps: float) -> list[int]:
-    """Source frame indices to keep so that about sample_fps frames per second remain."""
+    """Source frame indices `iter_sampled_frames` keeps from a video of `frame_count` frames."""
     if fps <= 0 or frame_count <= 0:
         return []
-    step = max(fps / sample_fps, 1.0)
-    out: list[int] = []
-    k = 0.0
-    while round(k) < frame_count:
-        idx = round(k)
-        if not out or idx != out[-1]:
-            out.append(idx)
-        k += step
-    return out
+    return [i for i in range(frame_count) if is_sampled(i, fps, sample_fps)]
+
+
+def open_video(path: Path) -> tuple[cv2.VideoCapture, float, int]:
+    """An opened capture, its frame rate and its (claimed) frame count; DecodeError if unusable."""
+    if not Path(path).exists():
+        raise DecodeError(f"video not found: {path}")
+    cap = cv2.VideoCapture(str(path), cv2.CAP_FFMPEG)
+    if not cap.isOpened():
+        raise DecodeError(f"cannot open video {path}: not a readable video file")
+    fps = float(cap.get(cv2.CAP_PROP_FPS) or 0.0)
+    if not math.isfinite(fps) or fps <= 0 or fps > 1000:
+        cap.release()
+        raise DecodeError(f"video {path} reports no usable frame rate")
+    return cap, fps, int(cap.get(cv2.CAP_PROP_FRAME_COUNT) or 0)
 
 
 def iter_sampled_frames(path: Path, sample_fps: float) -> Iterator[tuple[int, float, np.ndarray]]:
-    """Frames at about sample_fps, read sequentially (grab() skips decoding of dropped frames)."""
-    cap = cv2.VideoCapture(str(path), cv2.CAP_FFMPEG)
-    if not cap.isOpened():
-        raise ValueError(f"cannot open {path}")
+    """(source frame index, seconds, full-resolution BGR frame) of each sampled frame.
+
+    Reads sequentially; `grab()` skips the pixel conversion of dropped frames.
+    """
+    if sample_fps <= 0:
+        raise ValueError(f"sample rate must be positive, got {sample_fps}")
+    cap, fps, _ = open_video(path)
     try:
-        fps = float(cap.get(cv2.CAP_PROP_FPS) or 0.0)
-        if fps <= 0:
-            raise ValueError(f"{path}: unknown frame rate")
-        step = max(fps / sample_fps, 1.0)
-        next_keep = 0.0
         idx = 0
-        while True:
-            if idx >= round(next_keep):
-                ok, frame = cap.read()
-                if not ok:
+        while cap.grab():
+            if is_sampled(idx, fps, sample_fps):
+                ok, frame = cap.retrieve()
+                if not ok or frame is None:
                     break
                 yield idx, idx / fps, frame
-                next_keep += step
-            elif not cap.grab():
-                break
             idx += 1
     finally:
         cap.release()
