@@ -15,7 +15,13 @@ from backend.db.session import session_scope
 
 
 def get_db(request: Request) -> Iterator[Session]:
-    """A metadata DB session for one request; the request boundary commits."""
+    """A metadata DB session for one request, committed when the route function returns.
+
+    Used with scope="function" (see DbSession): FastAPI then runs the commit after the route
+    and its response serialization but *before* the response is sent, so a write is only
+    acknowledged once it is durable, and a commit that fails (busy timeout, a deferred
+    constraint, a serialization error) answers 500 instead of a 2xx that lost the write. With
+    the default "request" scope the commit ran after the client already had its 2xx."""
     settings: Settings = request.app.state.settings
     writes = request.method not in ("GET", "HEAD", "OPTIONS")
     with session_scope(settings.sqlalchemy_url, writes=writes) as db:
@@ -39,7 +45,7 @@ def get_current_user(request: Request) -> User:
     return user  # type: ignore[no-any-return]
 
 
-DbSession = Annotated[Session, Depends(get_db)]
+DbSession = Annotated[Session, Depends(get_db, scope="function")]
 CurrentUser = Annotated[User, Depends(get_current_user)]
 Analytics = Annotated[AnalyticsDB, Depends(get_analytics)]
 SettingsDep = Annotated[Settings, Depends(get_app_settings)]

@@ -44,12 +44,14 @@ IN_WORKER = {
     "absurd_resolution": "resolution 16000x16000 is larger than the limit",
     "ten_hours": "the video claims 10.0 h, longer than the limit of 4.0 h",
     "unsupported_codec": "unsupported video codec 'ffv1'",
+    # Too short to be a cart session: a one-frame video once became a "ready" session.
+    "one_frame": "the video is too short to localize: 1 frame",
+    # A claimed 10-hour mvhd is ignored: the sample table says 10 frames (1 s at 10 fps).
+    "ten_hours_mp4": "the video is too short to localize: 10 frames (1.0 s",
 }
 NO_MODEL = "no localization model for this store"
 # Harmless once probed: they reach the same point as a good video.
-# A one-frame video is a (very short) session, not an error: it is decoded like any other.
-# A claimed 10-hour mvhd is ignored: the sample table says 10 frames, and only those are read.
-LIKE_GOOD = {"one_frame": "(1 sampled frames)", "ten_hours_mp4": "(3 sampled frames)"}
+LIKE_GOOD: dict[str, str] = {}
 
 
 def _bystander(settings: Settings) -> tuple[str, str]:

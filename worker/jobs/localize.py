@@ -43,7 +43,10 @@ def run(ctx: JobContext) -> None:
     # lock, and _fail_session's own unit of work would wait on it until "database is locked".
     try:
         info = probe(
-            path, max_pixels=settings.max_video_pixels, max_seconds=settings.max_video_seconds
+            path,
+            max_pixels=settings.max_video_pixels,
+            max_seconds=settings.max_video_seconds,
+            sample_fps=settings.sample_fps,
         )
     except VideoRejected as exc:
         _fail_session(url, sid, str(exc))

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
@@ -27,6 +28,13 @@ ALLOWED_CODECS = {
     "VP90": "vp9",
     "vp09": "vp9",
 }
+
+
+# The shortest input worth localizing. The smoother needs a run of frames to tell a cart's path
+# from noise (and to bridge a short unlocalized gap), and a clip of a second or two is no cart
+# session: a one-frame video once became a "ready" session with a confident zone.
+MIN_SECONDS = 2.5
+MIN_SAMPLED_FRAMES = 6
 
 
 class VideoRejected(ValueError):
@@ -79,10 +87,27 @@ def _find_all(data: bytes, tag: bytes) -> list[int]:
     return out
 
 
+def _count_frames(cap: cv2.VideoCapture, limit: int) -> int:
+    """Frames that actually decode (grab only), up to limit."""
+    n = 0
+    while n < limit and cap.grab():
+        n += 1
+    return n
+
+
 def probe(
-    path: Path, *, max_pixels: int = 3840 * 2160, max_seconds: float = 4 * 3600.0
+    path: Path,
+    *,
+    max_pixels: int = 3840 * 2160,
+    max_seconds: float = 4 * 3600.0,
+    min_seconds: float = MIN_SECONDS,
+    sample_fps: float = 3.0,
+    min_sampled_frames: int = MIN_SAMPLED_FRAMES,
 ) -> VideoInfo:
-    """Describe a video, or raise VideoRejected with a reason a person understands."""
+    """Describe a video, or raise VideoRejected with a reason a person understands.
+
+    Besides format and size limits, a video must last at least `min_seconds` and give at least
+    `min_sampled_frames` frames when sampled at `sample_fps` (what the localizer will see)."""
     path = Path(path)
     with open(path, "rb") as fh:
         head = fh.read(64)
@@ -121,6 +146,22 @@ def probe(
         ok, frame = cap.read()
         if not ok or frame is None:
             raise VideoRejected("no frame could be decoded (damaged or truncated file?)")
+        # The container's frame count can lie either way (a claimed 10 h, or none at all): a
+        # video that claims to be short, or claims nothing, is counted by decoding (grab only,
+        # at most the frames the minimum needs).
+        need = max(math.ceil(min_seconds * fps), 1)
+        seen, seen_s = count, duration
+        if count < need:
+            seen = 1 + _count_frames(cap, need - 1)
+            seen_s = seen / fps
+        sampled = math.floor(seen_s * sample_fps + 1e-9) + 1 if sample_fps > 0 else seen
+        sampled = min(sampled, seen)
+        if seen_s < min_seconds or sampled < min_sampled_frames:
+            raise VideoRejected(
+                f"the video is too short to localize: {seen} frame{'s' if seen != 1 else ''} "
+                f"({seen_s:.1f} s, {sampled} sampled at {sample_fps:g} fps); a cart session "
+                f"needs at least {min_seconds:g} s and {min_sampled_frames} sampled frames"
+            )
     finally:
         cap.release()
     return VideoInfo(container, codec, fps, count, width, height, duration)

@@ -107,7 +107,7 @@ function CreateStore() {
 }
 
 export function StoreSetupPage({ id }: { id: string }) {
-  const stores = useStores();
+  const stores = useStores(id);
   const auth = useAuth();
   if (!can(auth, "setup")) return <ErrorBox message="Only administrators can set up stores." />;
   if (stores.state === "loading") return <Loading what="the store" />;
