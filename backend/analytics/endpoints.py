@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 from collections.abc import Iterator
-from datetime import date
+from datetime import date, timedelta
 from typing import Annotated, Any, Literal
+from zoneinfo import ZoneInfo
 
 import pyarrow as pa
 from fastapi import APIRouter, Depends, HTTPException, Path, Query, Request
@@ -12,6 +13,7 @@ from fastapi.responses import StreamingResponse
 from pydantic import BaseModel, ValidationError
 
 from backend.analytics.compare import compare
+from backend.analytics.db import AnalyticsDB
 from backend.analytics.dwell import DEFAULT_MIN_VISIT_S, dwell
 from backend.analytics.exports import (
     DATASETS,
@@ -28,7 +30,7 @@ from backend.analytics.figures import (
     sankey_figure,
     transition_matrix_figure,
 )
-from backend.analytics.filters import AnalyticsFilters, Source
+from backend.analytics.filters import DEFAULT_SOURCES, AnalyticsFilters, Source
 from backend.analytics.heatmap import Metric, Normalize, heatmap
 from backend.analytics.occupancy import occupancy
 from backend.analytics.schemas import (
@@ -72,7 +74,10 @@ def common_filters(
     hours: Annotated[list[int] | None, Query(description="UTC hours 0..23")] = None,
     weekdays: Annotated[list[int] | None, Query(description="ISO weekdays 1..7")] = None,
     session_ids: Annotated[list[str] | None, Query()] = None,
-    sources: Annotated[list[Source] | None, Query()] = None,
+    sources: Annotated[
+        list[Source] | None,
+        Query(description="data sources; default: localized (real) sessions only"),
+    ] = None,
     tz: Annotated[
         str, Query(max_length=64, description="IANA time zone of days and hours")
     ] = "UTC",
@@ -86,7 +91,7 @@ def common_filters(
             hours=hours,
             weekdays=weekdays,
             session_ids=session_ids,
-            sources=sources,
+            sources=sources or list(DEFAULT_SOURCES),
             tz=tz,
         )
     except ValidationError as exc:
@@ -95,6 +100,7 @@ def common_filters(
 
 Filters = Annotated[AnalyticsFilters, Depends(common_filters)]
 Geometry = Annotated[StoreGeometry, Depends(get_store_spec_for)]
+Period = tuple[date, date]
 MinVisit = Annotated[float, Query(ge=0, le=3600, description="pass-through threshold (s)")]
 
 
@@ -173,9 +179,40 @@ def get_stops(
     return stops(analytics, f, geo, min_stop_s=min_stop_s)
 
 
-def _check_periods(a_from: date, a_to: date, b_from: date, b_to: date) -> None:
+COMPARE_DAYS = 7
+
+
+def default_periods(db: AnalyticsDB, f: AnalyticsFilters) -> tuple[Period, Period]:
+    """The last 7 days with data (up to `date_to` when set) against the 7 days before them."""
+    where, params = f.where("start_ts", time=False)
+    with db.cursor() as cur:
+        row = cur.execute(f"SELECT max(start_ts) FROM ingested_sessions {where}", params).fetchone()
+    latest = row[0] if row else None
+    last = latest.astimezone(ZoneInfo(f.tz)).date() if latest is not None else date.today()
+    if f.date_to is not None:
+        last = min(last, f.date_to)
+    week = timedelta(days=COMPARE_DAYS)
+    b = (last - week + timedelta(days=1), last)
+    return (b[0] - week, b[1] - week), b
+
+
+def _periods(
+    db: AnalyticsDB,
+    f: AnalyticsFilters,
+    a_from: date | None,
+    a_to: date | None,
+    b_from: date | None,
+    b_to: date | None,
+) -> tuple[Period, Period]:
+    given = [a_from, a_to, b_from, b_to]
+    if all(d is None for d in given):
+        return default_periods(db, f)
+    if any(d is None for d in given):
+        raise HTTPException(422, "give all four of a_from, a_to, b_from, b_to, or none of them")
+    assert a_from and a_to and b_from and b_to
     if a_from > a_to or b_from > b_to:
         raise HTTPException(422, "each period must end on or after its start")
+    return (a_from, a_to), (b_from, b_to)
 
 
 @router.get("/compare", response_model=CompareResult)
@@ -183,15 +220,18 @@ def get_compare(
     f: Filters,
     geo: Geometry,
     analytics: Analytics,
-    a_from: date,
-    a_to: date,
-    b_from: date,
-    b_to: date,
+    a_from: date | None = None,
+    a_to: date | None = None,
+    b_from: date | None = None,
+    b_to: date | None = None,
     min_visit_s: MinVisit = DEFAULT_MIN_VISIT_S,
 ) -> CompareResult:
-    """Dwell and headline figures of period A and period B side by side (B minus A)."""
-    _check_periods(a_from, a_to, b_from, b_to)
-    return compare(analytics, f, geo, a=(a_from, a_to), b=(b_from, b_to), min_visit_s=min_visit_s)
+    """Dwell and headline figures of period A and period B side by side (B minus A).
+
+    Without periods: the last 7 days with data against the 7 days before them.
+    """
+    a, b = _periods(analytics, f, a_from, a_to, b_from, b_to)
+    return compare(analytics, f, geo, a=a, b=b, min_visit_s=min_visit_s)
 
 
 ExportFormat = Annotated[Literal["csv", "parquet"], Path()]
@@ -241,17 +281,15 @@ def get_export_compare(
     geo: Geometry,
     analytics: Analytics,
     fmt: ExportFormat,
-    a_from: date,
-    a_to: date,
-    b_from: date,
-    b_to: date,
+    a_from: date | None = None,
+    a_to: date | None = None,
+    b_from: date | None = None,
+    b_to: date | None = None,
     min_visit_s: MinVisit = DEFAULT_MIN_VISIT_S,
 ) -> StreamingResponse:
     """The period comparison per zone (A, B, B minus A) as CSV or Parquet."""
-    _check_periods(a_from, a_to, b_from, b_to)
-    batches = compare_batches(
-        analytics, f, geo, a=(a_from, a_to), b=(b_from, b_to), min_visit_s=min_visit_s
-    )
+    a, b = _periods(analytics, f, a_from, a_to, b_from, b_to)
+    batches = compare_batches(analytics, f, geo, a=a, b=b, min_visit_s=min_visit_s)
     return _export(batches, f.store_id, "compare", fmt)
 
 

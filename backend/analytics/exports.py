@@ -9,8 +9,9 @@ from __future__ import annotations
 
 import csv
 import io
+import math
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from datetime import date, datetime
 from typing import Any, Literal
 
@@ -52,6 +53,14 @@ def _query_batches(
         cur.register("zones_v", _zones_table(geometry))
         reader: pa.RecordBatchReader = cur.sql(sql, params=params).to_arrow_reader(batch_rows)
         yield from reader
+
+
+def heatmap_value_column(metric: str, normalize: str) -> str:
+    """The heatmap cells' value column, named with its unit."""
+    if normalize == "percent":
+        return "value_pct"
+    unit = "s" if metric == "occupancy" else "visits"
+    return f"value_{unit}_per_session" if normalize == "per_session" else f"value_{unit}"
 
 
 def dataset_batches(
@@ -140,7 +149,9 @@ def dataset_batches(
                 "y0_m": [j * h.cell_m for j in iy],
                 "x1_m": [(i + 1) * h.cell_m for i in ix],
                 "y1_m": [(j + 1) * h.cell_m for j in iy],
-                "value": [h.values[j][i] for i, j in zip(ix, iy, strict=True)],
+                heatmap_value_column(h.metric, h.normalize): [
+                    h.values[j][i] for i, j in zip(ix, iy, strict=True)
+                ],
                 "metric": [h.metric] * len(ix),
                 "normalize": [h.normalize] * len(ix),
             }
@@ -282,37 +293,102 @@ def compare_batches(
 
 
 def escape_cell(value: Any) -> str:
-    """One CSV cell: ISO timestamps, text that a spreadsheet would run as a formula quoted."""
+    """One CSV cell: ISO timestamps, text that a spreadsheet would run as a formula quoted.
+
+    The one formula guard of every CSV the product writes (the browser's `csvCell` in
+    frontend/src/csv.ts follows the same rules; tests/analytics/csv_guard_cases.json holds
+    the cases both are tested on).
+    """
     if value is None:
         return ""
     if isinstance(value, bool):
         return "true" if value else "false"
     if isinstance(value, datetime | date):
         return value.isoformat()
-    if isinstance(value, int | float):
-        return repr(value)
+    if isinstance(value, int):
+        return str(value)
+    if isinstance(value, float):
+        if not math.isfinite(value):
+            return ""
+        return repr(value + 0.0)  # -0.0 reads "0.0"
     text = str(value)
     if text.startswith(FORMULA_PREFIXES):
         return "'" + text
     return text
 
 
+Present = Callable[[Any], Any]
+
+
+def _rounded(digits: int, scale: float = 1.0) -> Present:
+    def f(v: Any) -> Any:
+        if isinstance(v, float) and math.isfinite(v):
+            return round(v * scale, digits) + 0.0
+        return v
+
+    return f
+
+
+# CSV columns in the units a spreadsheet reader wants, the unit in the header: seconds to
+# 0.1 s, metres to 1 cm, shares (0..1) as percent to 0.1 %. Parquet keeps full precision.
+_RENAMED: dict[str, tuple[str, Present]] = {
+    "t": ("t_s", _rounded(2)),
+    "start_t": ("start_t_s", _rounded(1)),
+    "end_t": ("end_t_s", _rounded(1)),
+    "x": ("x_m", _rounded(2)),
+    "y": ("y_m", _rounded(2)),
+    "heading_deg": ("heading_deg", _rounded(1)),
+    "speed_mps": ("speed_mps", _rounded(2)),
+    "cart_hours": ("cart_hours", _rounded(3)),
+    "zone_confidence": ("zone_confidence_pct", _rounded(1, 100.0)),
+    "share_of_time": ("share_of_time_pct", _rounded(1, 100.0)),
+    "probability": ("probability_pct", _rounded(1, 100.0)),
+    "reach": ("reach_pct", _rounded(1, 100.0)),
+    "still_share": ("still_share_pct", _rounded(1, 100.0)),
+}
+_SHARE_FIELDS = ("share_of_time", "reach", "share", "reach_diff", "share_diff")
+
+
+def csv_column(name: str) -> tuple[str, Present]:
+    """The CSV header and value rounding of one exported column."""
+    if name in _RENAMED:
+        return _RENAMED[name]
+    for p in ("a_", "b_"):
+        if name.startswith(p) and name[2:] in _RENAMED:
+            head, f = _RENAMED[name[2:]]
+            return p + head, f
+    if name in _SHARE_FIELDS:
+        return name + "_pct", _rounded(1, 100.0)
+    if name.endswith("_pct"):
+        return name, _rounded(2)
+    if name.endswith("_s") or name.endswith("_s_diff"):
+        return name, _rounded(1)
+    if name.endswith("_m"):
+        return name, _rounded(2)
+    if name.startswith("value"):
+        return name, _rounded(3)
+    return name, lambda v: v
+
+
 def csv_stream(batches: Iterator[pa.RecordBatch]) -> Iterator[bytes]:
     """UTF-8 CSV with a header row, one chunk per batch, so memory stays flat."""
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator="\r\n")
-    header_done = False
+    present: list[Present] | None = None
     for batch in batches:
-        if not header_done:
-            writer.writerow([escape_cell(n) for n in batch.schema.names])
-            header_done = True
-        cols = [c.to_pylist() for c in batch.columns]
-        for row in zip(*cols, strict=True):
+        if present is None:
+            cols = [csv_column(n) for n in batch.schema.names]
+            writer.writerow([escape_cell(h) for h, _ in cols])
+            present = [f for _, f in cols]
+        values = [
+            [f(v) for v in c.to_pylist()] for f, c in zip(present, batch.columns, strict=True)
+        ]
+        for row in zip(*values, strict=True):
             writer.writerow([escape_cell(v) for v in row])
         yield buf.getvalue().encode("utf-8")
         buf.seek(0)
         buf.truncate()
-    if not header_done:
+    if present is None:
         yield b""
 
 

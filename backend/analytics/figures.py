@@ -145,7 +145,13 @@ def heatmap_figure(grid: HeatmapGrid, geometry: StoreGeometry) -> go.Figure:
 
 
 def transition_matrix_figure(tr: TransitionsResult) -> go.Figure:
-    """Row probabilities as a heatmap (hover shows counts)."""
+    """Row probabilities as a heatmap (hover shows counts); no trace when nothing moved."""
+    if not tr.transitions:
+        fig = go.Figure()
+        fig.update_layout(
+            title={"text": f"No zone transitions<br><sub>{source_label(tr.filters)}</sub>"}
+        )
+        return fig
     fig = go.Figure(
         go.Heatmap(
             z=tr.probabilities,
@@ -174,6 +180,14 @@ def sankey_figure(tr: TransitionsResult, geometry: StoreGeometry, max_links: int
     index = {z: i for i, z in enumerate(tr.zone_ids)}
     colors = [zmap[z].color if z in zmap else "#999999" for z in tr.zone_ids]
     links = tr.transitions[:max_links]
+    if not links:
+        # an empty Sankey makes plotly.js throw (RangeError): no trace, the page shows its
+        # empty state instead
+        fig = go.Figure()
+        fig.update_layout(
+            title={"text": f"No zone-to-zone flows<br><sub>{source_label(tr.filters)}</sub>"}
+        )
+        return fig
     fig = go.Figure(
         go.Sankey(
             node={"label": tr.zone_names + tr.zone_names, "color": colors + colors, "pad": 8},

@@ -9,6 +9,9 @@ from zoneinfo import ZoneInfo, ZoneInfoNotFoundError
 from pydantic import BaseModel, Field, field_validator
 
 Source = Literal["localized", "simulated", "ground_truth"]
+# What the API and the dashboard show when no source is asked for: real (localized) sessions
+# only. Simulated and ground-truth data are opt-in, and a page that includes them says so.
+DEFAULT_SOURCES: tuple[Source, ...] = ("localized",)
 
 
 class AnalyticsFilters(BaseModel):

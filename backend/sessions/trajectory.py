@@ -8,6 +8,7 @@ from collections.abc import Iterator
 from typing import Any
 
 from backend.analytics.db import AnalyticsDB
+from backend.analytics.exports import escape_cell
 from backend.trajectories.schema import COLUMNS
 
 POINT_SQL = f"SELECT {', '.join(COLUMNS)} FROM points WHERE session_id = ? ORDER BY frame_index"
@@ -38,7 +39,7 @@ def trajectory_csv(
             if not rows:
                 break
             for row in rows:
-                w.writerow([v.isoformat() if hasattr(v, "isoformat") else v for v in row])
+                w.writerow([escape_cell(v) for v in row])
             yield buf.getvalue()
             buf.seek(0)
             buf.truncate()

@@ -61,7 +61,45 @@ def client(db: AnalyticsDB, tmp_path: Path) -> Iterator[TestClient]:
         yield c
 
 
-Q = {"store_id": STORE.slug}
+# every source: these stories read localized and simulated sessions together
+Q = {"store_id": STORE.slug, "sources": ["localized", "simulated", "ground_truth"]}
+
+
+def test_real_sessions_only_unless_other_sources_are_asked_for(client: TestClient) -> None:
+    """A manager's default view never adds simulated data to the real one."""
+    real = client.get("/api/analytics/dwell", params={"store_id": STORE.slug}).json()
+    assert real["sessions"] == 1 and real["filters"]["sources"] == ["localized"]
+    both = client.get("/api/analytics/dwell", params=Q).json()
+    assert both["sessions"] == 2
+    r = client.get("/api/analytics/export/visits.csv", params={"store_id": STORE.slug})
+    assert {x["source"] for x in csv.DictReader(io.StringIO(r.text))} == {"localized"}
+    fig = client.get(
+        "/api/analytics/heatmap", params={"store_id": STORE.slug, "format": "figure"}
+    ).json()
+    assert "simulated" not in fig["layout"]["title"]["text"]
+
+
+def test_compare_defaults_to_the_last_seven_days_against_the_seven_before(
+    client: TestClient,
+) -> None:
+    cmp = client.get("/api/analytics/compare", params=Q).json()
+    last = MONDAY.date() + timedelta(1)  # the newest session (simulated, Tuesday)
+    assert cmp["b"]["date_to"] == last.isoformat()
+    assert cmp["b"]["date_from"] == (last - timedelta(6)).isoformat()
+    assert cmp["a"]["date_to"] == (last - timedelta(7)).isoformat()
+    assert cmp["a"]["date_from"] == (last - timedelta(13)).isoformat()
+    assert (cmp["a"]["sessions"], cmp["b"]["sessions"]) == (0, 2)
+    partial = client.get("/api/analytics/compare", params={**Q, "a_from": last})
+    assert partial.status_code == 422 and "all four" in partial.json()["detail"]
+
+
+def test_an_empty_selection_gives_figures_without_traces(client: TestClient) -> None:
+    """plotly.js throws on an empty Sankey: the page shows its empty state instead."""
+    for kind in ("matrix", "sankey"):
+        fig = client.get(
+            "/api/analytics/transitions/figure", params={**Q, "kind": kind, "hours": 3}
+        ).json()
+        assert fig["data"] == [], kind
 
 
 def test_dwell_and_transitions_answer_as_typed_json(client: TestClient) -> None:
@@ -163,10 +201,14 @@ def test_occupancy_stops_and_compare_export_what_their_views_show(client: TestCl
     periods = {"a_from": day, "a_to": day, "b_from": day + timedelta(1), "b_to": day + timedelta(1)}
     r = client.get("/api/analytics/export/compare.csv", params={**Q, **periods})
     rows = {int(x["zone_id"]): x for x in csv.DictReader(io.StringIO(r.text))}
-    assert float(rows[5]["total_s_diff"]) == pytest.approx(-(30.0 - 1 / 3))
+    assert float(rows[5]["total_s_diff"]) == pytest.approx(-(30.0 - 1 / 3), abs=0.05)
     assert (rows[5]["a_visits"], rows[5]["b_visits"], rows[5]["visits_diff"]) == ("1", "0", "-1")
     assert rows[5]["a_from"] == day.isoformat()
-    assert client.get("/api/analytics/export/compare.csv", params=Q).status_code == 422
+    assert client.get("/api/analytics/export/compare.csv", params=Q).status_code == 200
+    assert (
+        client.get("/api/analytics/export/compare.csv", params={**Q, "b_to": day}).status_code
+        == 422
+    )
     backwards = {**periods, "a_from": day + timedelta(3)}
     assert (
         client.get("/api/analytics/export/compare.csv", params={**Q, **backwards}).status_code

@@ -4,6 +4,9 @@ from __future__ import annotations
 
 import csv
 import io
+import json
+import shutil
+import subprocess
 from datetime import datetime
 from pathlib import Path
 
@@ -23,6 +26,7 @@ from backend.analytics.filters import AnalyticsFilters
 from backend.analytics.schemas import StoreGeometry, ZoneInfo
 from backend.analytics.synthetic import synthetic_points, write_sessions
 from tests.analytics.conftest import STORE, ingest_tables, session_table, zone_centre
+from tests.conftest import REPO
 
 F = AnalyticsFilters(store_id=STORE.slug)
 
@@ -31,24 +35,82 @@ def read_csv(chunks: list[bytes]) -> list[list[str]]:
     return list(csv.reader(io.StringIO(b"".join(chunks).decode("utf-8"))))
 
 
-@pytest.mark.parametrize(
-    ("value", "cell"),
-    [
-        ('=HYPERLINK("http://x")', '\'=HYPERLINK("http://x")'),
-        ("+1+1", "'+1+1"),
-        ("-2+3", "'-2+3"),
-        ("@SUM(A1)", "'@SUM(A1)"),
-        ("\tcmd", "'\tcmd"),
-        ("Frutta e verdura", "Frutta e verdura"),
-        ("Café ☕", "Café ☕"),
-        (-1.5, "-1.5"),
-        (3, "3"),
-        (None, ""),
-        (True, "true"),
-    ],
-)
+GUARD_CASES = json.loads((Path(__file__).parent / "csv_guard_cases.json").read_text())
+
+
+@pytest.mark.parametrize(("value", "cell"), GUARD_CASES)
 def test_cells_starting_like_formulas_are_quoted_numbers_are_not(value: object, cell: str) -> None:
     assert escape_cell(value) == cell
+
+
+def test_the_browser_csv_writer_guards_formulas_like_the_server() -> None:
+    """frontend/src/csv.ts (the dashboard's and session list's CSVs) on the same cases."""
+    node = shutil.which("node")
+    ts = REPO / "frontend" / "node_modules" / "typescript"
+    if node is None or not ts.is_dir():
+        pytest.skip("node and the frontend's node_modules are needed")
+    script = """
+    const ts = require(process.argv[1]);
+    const fs = require("fs");
+    const src = fs.readFileSync(process.argv[2], "utf8");
+    const js = ts.transpileModule(src, {compilerOptions: {module: ts.ModuleKind.CommonJS}});
+    const m = {exports: {}};
+    new Function("module", "exports", js.outputText)(m, m.exports);
+    const cases = JSON.parse(fs.readFileSync(process.argv[3], "utf8"));
+    const cells = cases.map(([v]) => m.exports.csvCell(v));
+    const doc = m.exports.toCsv(["zone", "s"], [["=1+1", 2.5], ["a,b", null]]);
+    process.stdout.write(JSON.stringify({cells, doc}));
+    """
+    out = subprocess.run(
+        [
+            node,
+            "-e",
+            script,
+            str(ts),
+            str(REPO / "frontend/src/csv.ts"),
+            str(Path(__file__).parent / "csv_guard_cases.json"),
+        ],
+        capture_output=True,
+        text=True,
+        check=True,
+        timeout=60,
+    )
+    got = json.loads(out.stdout)
+    for (value, cell), js in zip(GUARD_CASES, got["cells"], strict=True):
+        if isinstance(value, float | int) and not isinstance(value, bool):
+            assert float(js) == float(cell), value  # JavaScript writes 88331.0 as 88331
+        else:
+            assert js == cell == escape_cell(value), value
+    assert list(csv.reader(io.StringIO(got["doc"]))) == [
+        ["zone", "s"],
+        ["'=1+1", "2.5"],
+        ["a,b", ""],
+    ]
+
+
+def test_csv_numbers_are_rounded_with_units_in_the_header() -> None:
+    batch = pa.RecordBatch.from_pydict(
+        {
+            "zone_name": ["-Aisle"],
+            "total_s": [88331.00000000001],
+            "share_of_time": [0.123456],
+            "share_diff": [6.12e-17],
+            "x": [1.23456],
+            "probability": [1.0],
+            "visits": [3],
+        }
+    )
+    header, row = read_csv(list(csv_stream(iter([batch]))))
+    assert header == [
+        "zone_name",
+        "total_s",
+        "share_of_time_pct",
+        "share_diff_pct",
+        "x_m",
+        "probability_pct",
+        "visits",
+    ]
+    assert row == ["'-Aisle", "88331.0", "12.3", "0.0", "1.23", "100.0", "3"]
 
 
 def test_dwell_csv_has_a_header_escaped_zone_names_and_the_views_numbers(
@@ -64,7 +126,9 @@ def test_dwell_csv_has_a_header_escaped_zone_names_and_the_views_numbers(
     first = dict(zip(header, body[0], strict=True))
     assert first["zone_name"] == "'=cmd|' /C calc'!A0"
     view = dwell(db, F, geo).zones[0]
-    assert float(first["total_s"]) == view.total_s and int(first["visits"]) == view.visits
+    assert float(first["total_s"]) == pytest.approx(view.total_s, abs=0.05)
+    assert int(first["visits"]) == view.visits
+    assert float(first["share_of_time_pct"]) == pytest.approx(view.share_of_time * 100, abs=0.05)
     assert len(body) == len(geometry.zones)
 
 
@@ -102,7 +166,7 @@ def test_parquet_exports_round_trip(
     grid = pq.read_table(
         pa.BufferReader(b"".join(parquet_stream(dataset_batches(db, "heatmap", F, geometry))))
     )
-    assert grid.num_rows == 30 * 20 and grid.column("value").to_pylist().count(0.0) == 600 - 2
+    assert grid.num_rows == 30 * 20 and grid.column("value_s").to_pylist().count(0.0) == 600 - 2
     tr = pq.read_table(
         pa.BufferReader(b"".join(parquet_stream(dataset_batches(db, "transitions", F, geometry))))
     ).to_pylist()
