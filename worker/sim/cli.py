@@ -11,7 +11,17 @@ from pathlib import Path
 import click
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-from worker.sim.generate import GENERATOR_VERSION, PRESETS, generate, generate_sessions
+from worker.sim.generate import PRESETS, generate, generate_sessions, is_current
+from worker.sim.layouts import LAYOUT_NAMES
+
+_LAYOUT = click.option(
+    "--layout",
+    type=click.Choice(LAYOUT_NAMES),
+    default="egocart",
+    show_default=True,
+    help="Store plan: egocart (the EgoCart-like store), a named parametric layout, or random "
+    "(a new plan drawn from the family with --seed).",
+)
 
 
 @click.group(name="demo-store")
@@ -24,28 +34,55 @@ def demo_store() -> None:
 @click.option("--seed", type=int, default=0, show_default=True)
 @click.option("--preset", type=click.Choice(sorted(PRESETS)), default="demo", show_default=True)
 @click.option("--workers", type=int, default=None, help="Render processes (default: the preset's).")
+@_LAYOUT
+@click.option(
+    "--mapping-videos/--no-mapping-videos",
+    default=True,
+    show_default=True,
+    help="Also write every training run as mapping/<run>.mp4 (10 fps) + mapping/<run>_depth/ "
+    "(16-bit PNG, mm), without poses.",
+)
 @click.option(
     "--if-stale",
     is_flag=True,
-    help="Do nothing when OUT already holds this preset and seed from this generator version.",
+    help="Do nothing when OUT already holds this preset, seed, layout and mapping-video choice "
+    "from this generator version.",
 )
-def generate_cmd(out: Path, seed: int, preset: str, workers: int | None, if_stale: bool) -> None:
-    """Write store.json, floor plan, zone map, EgoCart splits, test conditions and session videos."""
+def generate_cmd(
+    out: Path,
+    seed: int,
+    preset: str,
+    workers: int | None,
+    layout: str,
+    mapping_videos: bool,
+    if_stale: bool,
+) -> None:
+    """Write store.json, floor plan, zone map, EgoCart splits, test conditions, session videos
+    and mapping videos."""
     man_path = out / "manifest.json"
-    if if_stale and man_path.is_file():
-        m = json.loads(man_path.read_text())
-        if (m.get("preset"), m.get("seed"), m.get("generator_version")) == (
-            preset,
-            seed,
-            GENERATOR_VERSION,
-        ):
-            click.echo(f"{out} is up to date (preset {preset}, seed {seed})")
-            return
+    if (
+        if_stale
+        and man_path.is_file()
+        and is_current(json.loads(man_path.read_text()), preset, seed, layout, mapping_videos)
+    ):
+        click.echo(f"{out} is up to date (preset {preset}, seed {seed}, layout {layout})")
+        return
     # The manifest is written last: without it a half-written store is never taken as done.
     man_path.unlink(missing_ok=True)
     t0 = time.perf_counter()
     with _bar() as progress:
-        man = generate(out, seed=seed, preset=preset, workers=workers, progress=progress)
+        try:
+            man = generate(
+                out,
+                seed=seed,
+                preset=preset,
+                workers=workers,
+                progress=progress,
+                layout=layout,
+                mapping_videos=mapping_videos,
+            )
+        except ValueError as e:
+            raise click.UsageError(str(e)) from e
     counts = man["counts"]
     click.echo(f"wrote {out} in {time.perf_counter() - t0:.1f} s: {counts}")
 
@@ -57,8 +94,9 @@ def generate_cmd(out: Path, seed: int, preset: str, workers: int | None, if_stal
 @click.option("--first", type=int, default=100, show_default=True, help="Number of the first one.")
 @click.option("--count", type=int, default=8, show_default=True)
 @click.option("--workers", type=int, default=None, help="Render processes (default: the preset's).")
+@_LAYOUT
 def sessions_cmd(
-    out: Path, seed: int, preset: str, first: int, count: int, workers: int | None
+    out: Path, seed: int, preset: str, first: int, count: int, workers: int | None, layout: str
 ) -> None:
     """More shopper sessions (video + ground truth) beside the demo's own, for held-out checks:
     `egocart bench localization --data OUT --model M --conditions '' --sessions N` measures them."""
@@ -72,6 +110,7 @@ def sessions_cmd(
             count=count,
             workers=workers,
             progress=progress,
+            layout=layout,
         )
     click.echo(
         f"wrote {len(metas)} sessions to {out / 'sessions'} in {time.perf_counter() - t0:.1f} s"

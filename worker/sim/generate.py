@@ -35,10 +35,10 @@ from worker.sim.sessions import (
     points_table,
     session_start,
 )
-from worker.sim.store import build_demo_store, write_store_files
+from worker.sim.store import build_store, write_store_files
 from worker.sim.textures import rng_for
 
-GENERATOR_VERSION = 3
+GENERATOR_VERSION = 4
 CONDITION_NAMES = ("lighting", "occluders", "rearranged")
 
 
@@ -60,15 +60,26 @@ class Preset:
     # Shopper-like mapping trips added to the train split (diagonals, stops, departments in a
     # random order): the tours alone only see the store along its aisle lines.
     train_trips: int = 0
+    # Shopper-like trips added to the test split (own stop spots, other than the mapping trips')
+    test_trips: int = 0
 
 
 PRESETS: dict[str, Preset] = {
     "tiny": Preset("tiny", 160, 120, 2, 1, 240, 90, 1, 5.0, scope="small", workers=1),
-    "demo": Preset("demo", 320, 240, 4, 2, 3000, 1000, 5, 10.0, train_trips=6),
+    "demo": Preset("demo", 320, 240, 4, 2, 3000, 1000, 5, 10.0, train_trips=6, test_trips=2),
     "egocart": Preset("egocart", 320, 240, 6, 3, 13360, 6171, 6, 10.0),  # the thesis' counts
 }
 RUN_FPS = 3.0  # EgoCart frames were extracted at 3 fps
-TEST_OFFSETS = (0.15, -0.2, 0.3)  # held-out runs drive a little off the mapping lines
+# Lateral offsets (metres) of the tours per direction parity. A held-out tour never retraces a
+# training pass: in the same direction it drives >= 0.4 m from every training tour and about 0.3 m
+# from the mapping trips (which follow the planner's routes near the aisle centres), and it takes
+# the aisles in the opposite column order, so it turns from one aisle into the next the other way.
+TRAIN_OFFSETS = {0: (-0.4, 0.0, -0.2), 1: (0.4, 0.0, 0.2)}
+TEST_OFFSETS = {0: 0.4, 1: -0.4}
+TOUR_CLEARANCE_M = (
+    0.35  # tours may drive 0.45 m from a shelf face (0.4 m off a 1.8 m aisle's centre)
+)
+MAPPING_FPS = 10.0  # mapping videos: the whole run, at 10 frames per second
 # Mapping trips: short stops, every few seconds of a stop kept (a still cart adds no new views).
 MAPPING_TRIP = ShopperProfile(4, 7, (1, 2), 3.0, 0.4, 6.0, 0.3, (0.6, 1.1))
 TRIP_STILL_EVERY = 6
@@ -110,6 +121,18 @@ def _raw(jobs: Sequence[FrameJob]) -> list[np.ndarray]:
     return [_R.render(j.x, j.y, j.u, j.v, j.cond)[0] for j in jobs]
 
 
+def _raw_depth(jobs: Sequence[FrameJob]) -> list[tuple[np.ndarray, bytes]]:
+    """RGB frames and their depth as 16-bit PNG bytes (millimetres), for the mapping videos."""
+    assert _R is not None
+    out = []
+    for j in jobs:
+        rgb, depth = _R.render(j.x, j.y, j.u, j.v, j.cond)
+        mm = np.clip(np.round(depth * 1000.0), 0, 65535).astype(np.uint16)
+        _ok, png = cv2.imencode(".png", mm, [cv2.IMWRITE_PNG_COMPRESSION, 3])
+        out.append((rgb, png.tobytes()))
+    return out
+
+
 class Pool:
     """Runs render chunks in order, in-process for one worker, else in forked processes."""
 
@@ -147,12 +170,12 @@ def _chunks(items: list[FrameJob], size: int = 24) -> list[list[FrameJob]]:
 
 
 def _tour_track(
-    planner: Planner, spec: StoreSpec, parity: int, offset: float, scope: str, cruise: float
+    planner: Planner, spec: StoreSpec, legs: list[list[tuple[float, float]]], cruise: float
 ) -> Track:
     track = Track()
     assert spec.entrance is not None
     track.start(spec.entrance, np.pi / 2)
-    for leg in routes.tour(parity, offset, scope):
+    for leg in legs:
         drive_waypoints(planner, track, leg, cruise)
     return track
 
@@ -235,32 +258,49 @@ def condition_variant(
     raise ValueError(name)
 
 
+def tour_plan(split: str, i: int) -> tuple[int, float, bool]:
+    """(parity, lateral offset, reversed column order) of tour ``i`` of a split."""
+    if split == "train":
+        parity = i % 2
+        return parity, TRAIN_OFFSETS[parity][(i // 2) % 3], False
+    parity = (i + 1) % 2
+    return parity, TEST_OFFSETS[parity], (i // 2) % 2 == 0
+
+
 def _runs(
-    planner: Planner, spec: StoreSpec, preset: Preset, seed: int, split: str
+    planner: Planner,
+    spec: StoreSpec,
+    preset: Preset,
+    seed: int,
+    split: str,
+    tour_fn: routes.TourFn,
 ) -> list[tuple[str, Track]]:
     n = preset.train_runs if split == "train" else preset.test_runs
     rng = rng_for("runs", split, seed)
     runs = []
     for i in range(n):
-        if split == "train":
-            parity, offset = i % 2, (-0.3, 0.0, 0.3)[(i // 2) % 3]
-        else:
-            parity, offset = (i + 1) % 2, TEST_OFFSETS[i % len(TEST_OFFSETS)]
-        track = _tour_track(
-            planner, spec, parity, offset, preset.scope, float(rng.uniform(0.7, 0.95))
-        )
+        parity, offset, reverse = tour_plan(split, i)
+        legs = tour_fn(parity, offset, preset.scope, reverse)
+        track = _tour_track(planner, spec, legs, float(rng.uniform(0.7, 0.95)))
         runs.append((f"{split}-{i:02d}", track))
     return runs
 
 
-def _trips(spec: StoreSpec, preset: Preset, seed: int) -> list[tuple[str, Track, np.ndarray]]:
-    """Shopper-like mapping trips (own stop spots and routes, never the sessions' ones)."""
-    if preset.train_trips <= 0:
+def _trips(
+    spec: StoreSpec, preset: Preset, seed: int, split: str = "train"
+) -> list[tuple[str, Track, np.ndarray]]:
+    """Shopper-like trips: mapping trips (train) or held-out trips (test), each with its own stop
+    spots and routes, never the sessions' ones."""
+    n = preset.train_trips if split == "train" else preset.test_trips
+    if n <= 0:
         return []
-    sim = ShopperSim(spec, seed + 7919)  # other stop anchors than the sessions' ShopperSim
+    # other stop anchors than the sessions' ShopperSim (and than each other)
+    sim = ShopperSim(spec, seed + (7919 if split == "train" else 104729))
     out = []
-    for i in range(preset.train_trips):
-        rng = rng_for("mapping-trip", seed, i)
+    for i in range(n):
+        rng = (
+            rng_for("mapping-trip", seed, i) if split == "train" else rng_for("test-trip", seed, i)
+        )
         track = sim.plan(rng, MAPPING_TRIP)
         times = np.arange(0.5 / RUN_FPS, track.duration, 1.0 / RUN_FPS)
         smp = track.sample(times)
@@ -269,7 +309,7 @@ def _trips(spec: StoreSpec, preset: Preset, seed: int) -> list[tuple[str, Track,
         for j in range(1, len(times)):
             k_in_stop[j] = k_in_stop[j - 1] + 1 if still[j] and still[j - 1] else 0
         keep = ~still | (k_in_stop % TRIP_STILL_EVERY == 0)
-        out.append((f"trip-{i:02d}", track, times[keep]))
+        out.append((f"{'trip' if split == 'train' else 'test-trip'}-{i:02d}", track, times[keep]))
     return out
 
 
@@ -302,6 +342,57 @@ def _write_split(
     (out / txt_name).write_text("\n".join(lines) + "\n")
     table = pa.Table.from_pylist(frames)
     pq.write_table(table, out / "frames.parquet", compression="zstd")
+
+
+def _mapping_jobs(rid: str, track: Track, seed: int) -> list[FrameJob]:
+    """Every 0.1 s of a training run, under the run's nominal (mapping-day) conditions."""
+    times = np.arange(0.0, track.duration, 1.0 / MAPPING_FPS)
+    smp = track.sample(times)
+    rr = rng_for("run-cond", rid, seed)
+    run_exp, run_wb = float(rr.uniform(0.92, 1.08)), rr.uniform(0.97, 1.03, 3)
+    jobs = []
+    for k in range(len(times)):
+        frng = rng_for("mapping-frame", rid, k, seed)
+        cond = nominal(
+            frng, run_exp, run_wb, smp["speed"][k], smp["turn"][k], int(frng.integers(2**31))
+        )
+        jobs.append(
+            FrameJob(
+                float(smp["x"][k]), float(smp["y"][k]), float(smp["u"][k]), float(smp["v"][k]), cond
+            )
+        )
+    return jobs
+
+
+def _write_mapping_video(
+    out: Path,
+    rid: str,
+    jobs: list[FrameJob],
+    preset: Preset,
+    pool: Pool,
+    tick: Callable[[int], None],
+) -> dict[str, object]:
+    """``out/<rid>.mp4`` (mp4v, 10 fps) and ``out/<rid>_depth/NNNNNN.png``: no poses."""
+    depth_dir = out / f"{rid}_depth"
+    depth_dir.mkdir(parents=True, exist_ok=True)
+    size = (preset.width, preset.height)
+    video = out / f"{rid}.mp4"
+    mp4 = cv2.VideoWriter(str(video), cv2.VideoWriter.fourcc(*"mp4v"), MAPPING_FPS, size)
+    k = 0
+    for chunk in pool.map(_raw_depth, _chunks(jobs)):
+        for rgb, png in chunk:
+            mp4.write(np.ascontiguousarray(rgb[..., ::-1]))
+            (depth_dir / f"{k:06d}.png").write_bytes(png)
+            k += 1
+        tick(len(chunk))
+    mp4.release()
+    return {
+        "run_id": rid,
+        "video": f"mapping/{rid}.mp4",
+        "depth": f"mapping/{rid}_depth",
+        "frames": k,
+        "fps": MAPPING_FPS,
+    }
 
 
 def _patch_webm_uid(path: Path, seed_key: str) -> None:
@@ -450,35 +541,44 @@ def generate(
     progress: Callable[[int, int], None] | None = None,
     start_date: dt.date = dt.date(2024, 3, 4),
     days: int = 7,
+    layout: str = "egocart",
+    mapping_videos: bool = True,
 ) -> dict[str, object]:
-    """Write the demo store (store.json, images, EgoCart splits, condition splits, sessions) to ``out``."""
+    """Write the demo store (store.json, images, EgoCart splits, condition splits, sessions and,
+    with ``mapping_videos``, a pose-free video + depth of every training run) to ``out``.
+
+    ``layout``: egocart (the EgoCart-like store), a named parametric layout, or random (a plan
+    drawn from the family with ``seed``); see `worker.sim.layouts`."""
     pr = PRESETS[preset]
     nworkers = workers or pr.workers
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    for sub in ("train_set", "test_set", "test_conditions", "sessions"):
+    for sub in ("train_set", "test_set", "test_conditions", "sessions", "mapping"):
         shutil.rmtree(out / sub, ignore_errors=True)
-    spec = write_store_files(build_demo_store(), out)
-    planner = Planner(spec)
+    base_spec, lay_desc = build_store(layout, seed)
+    spec = write_store_files(base_spec, out, layout=lay_desc)
+    tour_fn = routes.tours_for(layout, seed)
+    planner = Planner(spec, clearance_m=TOUR_CLEARANCE_M, smooth_margin_m=0.3)
     sim = ShopperSim(spec, seed)
     grid = geometry.Grid.for_spec(spec, 0.1)
     gx, gy = grid.centres()
     fig_blocked = geometry.blocked(spec, gx, gy, 0.35)
 
+    tracks: dict[str, Track] = {}
+
     def frames_for(
         split: str, target: int
     ) -> tuple[list[dict[str, object]], list[FrameJob], list[dict[str, object]]]:
-        runs = _runs(planner, spec, pr, seed, split)
+        runs = _runs(planner, spec, pr, seed, split, tour_fn)
         counts = _allocate([tr.duration for _r, tr in runs], target)
         plans = [
             (rid, tr, (np.arange(n) + 0.5) * (tr.duration / n))
             for (rid, tr), n in zip(runs, counts, strict=True)
         ]
-        if split == "train":
-            plans += _trips(spec, pr, seed)
+        plans += _trips(spec, pr, seed, split)
         frames: list[dict[str, object]] = []
         jobs: list[FrameJob] = []
-        run_info = []
+        run_info: list[dict[str, object]] = []
         for rid, tr, times in plans:
             n = len(times)
             smp = tr.sample(times)
@@ -492,9 +592,10 @@ def generate(
                     "frames": n,
                     "duration_s": round(tr.duration, 3),
                     "fps": round(n / tr.duration, 4),
-                    "kind": "trip" if rid.startswith("trip") else "tour",
+                    "kind": "trip" if "trip" in rid else "tour",
                 }
             )
+            tracks[rid] = tr
             for k in range(n):
                 idx = len(frames)
                 frng = rng_for("frame", rid, k, seed)
@@ -538,8 +639,16 @@ def generate(
     train = frames_for("train", pr.train_frames)
     test = frames_for("test", pr.test_frames)
     sessions = _plan_sessions(sim, seed, range(pr.sessions), start_date, days)
+    mapping_jobs = (
+        [
+            (str(r["run_id"]), _mapping_jobs(str(r["run_id"]), tracks[str(r["run_id"])], seed))
+            for r in train[2]
+        ]
+        if mapping_videos
+        else []
+    )
     total = len(train[1]) + len(test[1]) * (1 + len(CONDITION_NAMES))
-    total += _session_frames(pr, sessions)
+    total += _session_frames(pr, sessions) + sum(len(j) for _r, j in mapping_jobs)
     tick = _ticker(total, progress)
     pool = Pool(spec, pr, seed, nworkers)
     try:
@@ -567,6 +676,10 @@ def generate(
             _write_session(out / "sessions" / sid, spec, sid, start, tr, pr, pool, seed, tick)
             for sid, start, tr in sessions
         ]
+        mapping = [
+            _write_mapping_video(out / "mapping", rid, jobs, pr, pool, tick)
+            for rid, jobs in mapping_jobs
+        ]
     finally:
         pool.close()
     manifest = {
@@ -574,6 +687,8 @@ def generate(
         "preset": pr.name,
         "seed": seed,
         "store_slug": spec.slug,
+        "layout": lay_desc,
+        "mapping_videos": mapping_videos,
         "resolution": [pr.width, pr.height],
         "hfov_deg": 90.0,
         "camera_height_m": spec.camera_height_m,
@@ -583,11 +698,15 @@ def generate(
             **{f"test_{n}": len(test[0]) for n in CONDITION_NAMES},
             "sessions": len(metas),
             "session_frames": sum(int(m["frame_count"]) for m in metas),  # type: ignore[call-overload]
+            "mapping_videos": len(mapping),
+            "mapping_frames": sum(int(m["frames"]) for m in mapping),  # type: ignore[call-overload]
         },
         "runs": train[2] + test[2],
+        "mapping": mapping,
         "conditions": {
             "train": "tours along every aisle plus shopper-like mapping trips (own stop spots, every 6th frame of a stop kept); exposure x U(0.92,1.08) per run and x U(0.97,1.03) per frame, white balance +-3% per run, noise sigma 2, motion blur from speed and turn rate, JPEG q92",
-            "test": "as train (nominal), held-out runs driven 0.15-0.3 m off the mapping lines in the other direction parity",
+            "test": "as train (nominal); held-out tours >= 0.4 m (lateral) from every training tour driven in the same direction, aisles in the opposite column order (other crossings), plus shopper-like trips with their own stop spots",
+            "mapping": "every training run (tours and trips) as a plain mp4v video at 10 fps along its whole path, nominal conditions, depth as 16-bit PNG millimetres per video frame; no poses",
             "lighting": "exposure log-uniform 0.45-1.7, white balance 0.8-1.2 per channel, noise sigma 5",
             "occluders": "1-3 shoppers or carts 1.2-6 m ahead within +-34 deg of the heading",
             "rearranged": "35% of product facing groups changed since the mapping day",
@@ -609,13 +728,15 @@ def generate_sessions(
     progress: Callable[[int, int], None] | None = None,
     start_date: dt.date = dt.date(2024, 3, 4),
     days: int = 7,
+    layout: str = "egocart",
 ) -> list[dict[str, object]]:
     """More shopper sessions of the same store and seed, numbered from ``first`` (the demo's own
     are 0..sessions-1), with store.json beside them: held-out material for measuring dwell."""
     pr = PRESETS[preset]
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    spec = write_store_files(build_demo_store(), out)
+    base_spec, lay_desc = build_store(layout, seed)
+    spec = write_store_files(base_spec, out, layout=lay_desc)
     sim = ShopperSim(spec, seed)
     plans = _plan_sessions(sim, seed, range(first, first + count), start_date, days)
     tick = _ticker(_session_frames(pr, plans), progress)
@@ -629,23 +750,42 @@ def generate_sessions(
         pool.close()
 
 
+def is_current(
+    manifest: dict[str, object], preset: str, seed: int, layout: str, mapping_videos: bool
+) -> bool:
+    """Whether a store's manifest.json says it was made with these settings by this version."""
+    lay = manifest.get("layout")
+    return (
+        manifest.get("preset") == preset
+        and manifest.get("seed") == seed
+        and manifest.get("generator_version") == GENERATOR_VERSION
+        and isinstance(lay, dict)
+        and lay.get("name") == layout
+        and manifest.get("mapping_videos") == mapping_videos
+    )
+
+
 def ensure_demo_store(
-    out: Path, seed: int = 0, preset: str = "demo", workers: int | None = None
+    out: Path,
+    seed: int = 0,
+    preset: str = "demo",
+    workers: int | None = None,
+    layout: str = "egocart",
+    mapping_videos: bool = False,
 ) -> StoreSpec:
-    """Generate the demo store into ``out`` unless a matching one is already there; returns its spec."""
+    """Generate the demo store into ``out`` unless a matching one is already there; returns its spec.
+
+    Mapping videos are off by default here (`make demo` does not need them; they add about one
+    rendered frame per 0.1 s of every training run)."""
     out = Path(out)
     man = out / "manifest.json"
-    if man.exists():
-        m = json.loads(man.read_text())
-        if (
-            m.get("preset") == preset
-            and m.get("seed") == seed
-            and m.get("generator_version") == GENERATOR_VERSION
-        ):
-            return StoreSpec.load(out / "store.json")
+    if man.exists() and is_current(
+        json.loads(man.read_text()), preset, seed, layout, mapping_videos
+    ):
+        return StoreSpec.load(out / "store.json")
     tmp = out.with_name(out.name + f".tmp{os.getpid()}")
     shutil.rmtree(tmp, ignore_errors=True)
-    generate(tmp, seed, preset, workers)
+    generate(tmp, seed, preset, workers, layout=layout, mapping_videos=mapping_videos)
     shutil.rmtree(out, ignore_errors=True)
     os.replace(tmp, out)
     return StoreSpec.load(out / "store.json")

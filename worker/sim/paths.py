@@ -34,8 +34,14 @@ class Planner:
     """Shortest collision-free paths on a clearance grid over a StoreSpec."""
 
     def __init__(
-        self, spec: StoreSpec, cell_m: float = CELL_M, clearance_m: float = CLEARANCE_M
+        self,
+        spec: StoreSpec,
+        cell_m: float = CELL_M,
+        clearance_m: float = CLEARANCE_M,
+        smooth_margin_m: float | None = None,
     ) -> None:
+        """``smooth_margin_m``: how close rounded corners may come to an obstacle (default
+        ``clearance_m - 0.2``)."""
         self.spec = spec
         self.grid = geometry.Grid.for_spec(spec, cell_m)
         gx, gy = self.grid.centres()
@@ -66,7 +72,8 @@ class Planner:
         # fine raster used to check smoothed curves quickly (looser than the planning clearance)
         self.fine = geometry.Grid.for_spec(spec, 0.05)
         fx, fy = self.fine.centres()
-        self.fine_blocked = geometry.blocked(spec, fx, fy, clearance_m - 0.2)
+        margin = clearance_m - 0.2 if smooth_margin_m is None else smooth_margin_m
+        self.fine_blocked = geometry.blocked(spec, fx, fy, margin)
 
     def snap(self, p: Pt) -> int:
         """Graph node of the free cell nearest to p."""

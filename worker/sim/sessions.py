@@ -71,7 +71,8 @@ class ShopperSim:
                 for z in sorted(spec.zones, key=lambda z: z.id)
             ]
         )
-        lanes = [(c[0], 3.7) for c in spec.checkouts] or [(spec.width_m / 2, 2.0)]
+        # queue spot 1.5 m in front of each checkout (front of the store at y = 0), out 1.4 m behind
+        lanes = [(c[0], c[1] + 1.5) for c in spec.checkouts] or [(spec.width_m / 2, 2.0)]
         self.lanes = lanes
         ent = spec.entrance or lanes[0]
         self.entrance = (float(ent[0]), float(ent[1]))
@@ -119,7 +120,7 @@ class ShopperSim:
         lane = self.lanes[int(rng.integers(len(self.lanes)))]
         self._go(track, lane, rng, pr)
         track.dwell(float(np.clip(rng.lognormal(np.log(pr.checkout_median_s), 0.5), 5.0, 900.0)))
-        self._go(track, (lane[0], 0.8) if self.spec.checkouts else self.exit, rng, pr)
+        self._go(track, (lane[0], lane[1] - 2.9) if self.spec.checkouts else self.exit, rng, pr)
         self._go(track, self.exit, rng, pr)
         return track
 

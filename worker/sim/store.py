@@ -7,6 +7,7 @@ back-to-back half shelves so each side carries the department of the aisle it fa
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import numpy as np
@@ -75,6 +76,12 @@ FAMILY: dict[str, str] = {
     "personal care": "nonfood",
     "baby & pets": "nonfood",
     "seasonal": "nonfood",
+    # departments of the parametric layouts (worker/sim/layouts.py) only
+    "organic": "fresh",
+    "ready meals": "chilled",
+    "coffee & tea": "drinks",
+    "spices & sauces": "dry",
+    "kitchenware": "nonfood",
 }
 
 CHECKOUT_X = (5.0, 7.4, 9.8, 12.2, 14.6, 17.0)
@@ -241,6 +248,40 @@ def build_demo_store(slug: str = "demo") -> StoreSpec:
     )
 
 
+def egocart_description() -> dict[str, object]:
+    """What store.json records about the hand-made EgoCart-like layout."""
+    return {
+        "name": "egocart",
+        "family": "hand-made",
+        "params": {
+            "orientation": "vertical",
+            "blocks": 2,
+            "aisles": 7,
+            "aisle_width_m": AISLE_WIDTH,
+            "open_width_m": OPEN_X,
+            "produce_side": "left",
+            "checkouts": len(CHECKOUT_X),
+            "notch": False,
+        },
+        "width_m": WIDTH_M,
+        "height_m": HEIGHT_M,
+        "zones": len(ZONES),
+        "departments": [d for _i, _n, d, _c in ZONES[1:-1]],
+    }
+
+
+def build_store(layout: str = "egocart", seed: int = 0) -> tuple[StoreSpec, dict[str, object]]:
+    """StoreSpec and layout description of ``layout`` (egocart, a named parametric layout, or
+    random: a plan drawn from the family with ``seed``)."""
+    if layout == "egocart":
+        return build_demo_store(), egocart_description()
+    from worker.sim import layouts
+
+    params = layouts.params_for(layout, seed)
+    slug = f"demo-random-{seed}" if layout == "random" else None
+    return layouts.build_layout(params, slug)
+
+
 def plan_transform(spec: StoreSpec, ppm: int = PLAN_PPM) -> list[list[float]]:
     """pixel_to_metre for a top-down image: integer (col, row) are pixel centres."""
     return [[1.0 / ppm, 0.0, 0.5 / ppm], [0.0, -1.0 / ppm, spec.height_m - 0.5 / ppm]]
@@ -296,8 +337,13 @@ def draw_zones(spec: StoreSpec, ppm: int = PLAN_PPM) -> Image.Image:
     return Image.fromarray(rgb.astype(np.uint8))
 
 
-def write_store_files(spec: StoreSpec, out: Path, ppm: int = PLAN_PPM) -> StoreSpec:
-    """Write floorplan.png, zones.png and store.json into ``out``; returns the spec with image refs."""
+def write_store_files(
+    spec: StoreSpec, out: Path, ppm: int = PLAN_PPM, layout: dict[str, object] | None = None
+) -> StoreSpec:
+    """Write floorplan.png, zones.png and store.json into ``out``; returns the spec with image refs.
+
+    ``layout`` (name and parameters of the plan) is kept in store.json under "layout"; StoreSpec
+    ignores the key when loading, so the file stays a valid store.json."""
     out.mkdir(parents=True, exist_ok=True)
     plan, zones = draw_floorplan(spec, ppm), draw_zones(spec, ppm)
     plan.save(out / "floorplan.png", optimize=False)
@@ -314,6 +360,10 @@ def write_store_files(spec: StoreSpec, out: Path, ppm: int = PLAN_PPM) -> StoreS
         }
     )
     spec.dump(out / "store.json")
+    if layout is not None:
+        doc = json.loads((out / "store.json").read_text())
+        doc["layout"] = layout
+        (out / "store.json").write_text(json.dumps(doc, indent=2, sort_keys=True) + "\n")
     return spec
 
 
