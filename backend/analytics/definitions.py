@@ -1,7 +1,9 @@
 """Definitions every metric shares (`reference.py`, the pandas baseline, follows them too).
 
 - A point's duration is the time until the session's next point, capped at
-  `MAX_POINT_GAP_S` so a gap in the video does not count as dwell; the last point lasts 0 s.
+  `MAX_POINT_GAP_S` so a gap in the video does not count as dwell; the last point lasts 0 s
+  (`backend.domain.dwell.point_durations`, shared with the worker's bench and ground truth).
+  Points with a negative zone id (no zone, not localized) count for no zone.
   Time weights therefore come from `t` differences, never from counting points, so 3 fps
   and 10 fps sessions weigh the same.
 - A *run* is a maximal sequence of consecutive points in one zone; its duration is the sum
@@ -18,7 +20,8 @@
   stop's start, and to the UTC hour bucket of points, cells and occupancy.
 """
 
-MAX_POINT_GAP_S = 2.0
+from backend.domain.dwell import MAX_POINT_GAP_S as MAX_POINT_GAP_S  # the one dwell rule
+
 SPEED_BIN_S = 2.0
 STOP_SPEED_MPS = 0.3
 # Heatmap cell sizes counted at ingest; other sizes are computed from the points.

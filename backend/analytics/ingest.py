@@ -15,6 +15,7 @@ import pyarrow.compute as pc
 
 from backend.analytics.definitions import CELL_SIZES_M, MAX_POINT_GAP_S, SPEED_BIN_S, STOP_SPEED_MPS
 from backend.analytics.visits import VISIT_THRESHOLDS_S
+from backend.domain.dwell import point_durations
 
 HOUR_US = 3_600_000_000
 # `cells.seen_before` / `entered_before` hold one bit per earlier hour up to this far back; a
@@ -71,10 +72,7 @@ def derive_points(table: pa.Table) -> pa.Table:
     if n:
         last[-1] = True
 
-    dur = np.zeros(n)
-    dur[:-1] = t[1:] - t[:-1]
-    dur[last] = 0.0
-    dur = np.minimum(dur, MAX_POINT_GAP_S)
+    dur = point_durations(t, last=last, max_gap_s=MAX_POINT_GAP_S)
 
     zone_change = _flip(zone, new_session)
     zone_run = _per_session_index(zone_change, starts, lengths)

@@ -11,10 +11,10 @@ import pyarrow as pa
 
 from backend.core.faults import crash_point
 from backend.db.session import session_scope
+from backend.domain.trajectory import assign_session, write_parquet_atomic
 from backend.modelversions.service import get_active_model_version
 from backend.sessions.models import CartSession, SessionStatus
 from backend.stores.service import get_store_spec
-from backend.trajectories.schema import POINT_SCHEMA, write_parquet_atomic
 from backend.videos.models import Video
 from backend.videos.service import localized_session_id, video_path
 from worker.jobs.context import JobContext
@@ -105,7 +105,9 @@ def run(ctx: JobContext) -> None:
         progress=lambda f: ctx.progress(85 + 11 * f, "frames"),
     )
     ctx.progress(97, "write", force=True)
-    table = _complete(table, session_id=sid, store_id=store_id, start_ts=start_ts)
+    table = assign_session(
+        table, session_id=sid, store_id=store_id, start=start_ts, source="localized"
+    )
     out = write_parquet_atomic(table, settings.trajectories_dir / f"{sid}.parquet")
     crash_point(settings.fault_at, "written", pid=os.getppid())
     summary = {**_summary(table), **frames}
@@ -141,23 +143,6 @@ def _fail_session(url: str, sid: str, message: str) -> None:
         if s is not None:
             s.status = SessionStatus.failed.value
             s.error = message
-
-
-def _complete(table: pa.Table, *, session_id: str, store_id: str, start_ts) -> pa.Table:  # type: ignore[no-untyped-def]
-    """Fill the columns the localizer leaves to the caller."""
-    n = table.num_rows
-    t = np.asarray(table.column("t").to_numpy(zero_copy_only=False), dtype=np.float64)
-    cols = {name: table.column(name) for name in table.column_names}
-    cols["session_id"] = pa.array([session_id] * n, pa.string())
-    cols["store_id"] = pa.array([store_id] * n, pa.string())
-    cols["source"] = pa.array(["localized"] * n, pa.string())
-    base = np.datetime64(start_ts.replace(tzinfo=None), "us")
-    cols["ts"] = pa.array(base + (t * 1e6).astype("timedelta64[us]"), pa.timestamp("us", tz="UTC"))
-    if "heading_deg" not in cols:
-        u = table.column("u").to_numpy(zero_copy_only=False)
-        v = table.column("v").to_numpy(zero_copy_only=False)
-        cols["heading_deg"] = pa.array(np.degrees(np.arctan2(v, u)).astype(np.float32))
-    return pa.table({f.name: cols[f.name] for f in POINT_SCHEMA}).cast(POINT_SCHEMA)
 
 
 def _summary(table: pa.Table) -> dict[str, float | int]:

@@ -10,6 +10,8 @@ from typing import Any
 import click
 import numpy as np
 
+from backend.domain.dwell import dwell_by_zone
+
 CONDITIONS = ("nominal", "lighting", "occluders", "rearranged")
 ORACLE_ALPHA = 0.5
 TEMPORAL_RADIUS_M = 4.0
@@ -123,13 +125,6 @@ def evaluate_condition(loc: Any, frames: Any, dt: float) -> tuple[list[dict[str,
     return rows, n
 
 
-def dwell_by_zone(t: np.ndarray, zone: np.ndarray, n_zones: int, end: float) -> np.ndarray:
-    """Seconds per zone: each sample holds until the next one (the last until `end`)."""
-    t = np.asarray(t, np.float64)
-    hold = np.diff(np.concatenate([t, [max(end, t[-1])]]))
-    return np.bincount(np.asarray(zone, np.int64), weights=hold, minlength=n_zones)[:n_zones]
-
-
 def evaluate_sessions(data: Path, model_dir: Path, sample_fps: float, limit: int) -> dict[str, Any]:
     """Localize demo session videos end to end; dwell error and speed per stage."""
     import pyarrow.parquet as pq
@@ -160,9 +155,15 @@ def evaluate_sessions(data: Path, model_dir: Path, sample_fps: float, limit: int
         end = float(gt["t"].max())
         nz = len(store.zones)
         pred_d = dwell_by_zone(
-            table.column("t").to_numpy(), table.column("zone_id").to_numpy(), nz, end
+            table.column("t").to_numpy(),
+            table.column("zone_id").to_numpy(),
+            nz,
+            end=end,
+            max_gap_s=None,
         )
-        gt_d = dwell_by_zone(gt["t"].to_numpy(), gt["zone_id"].to_numpy(), nz, end)
+        gt_d = dwell_by_zone(
+            gt["t"].to_numpy(), gt["zone_id"].to_numpy(), nz, end=end, max_gap_s=None
+        )
         pt = table.column("t").to_numpy()
         gi = np.clip(np.searchsorted(gt["t"].to_numpy(), pt), 0, len(gt) - 1)
         gxy = gt[["x", "y"]].to_numpy()[gi]

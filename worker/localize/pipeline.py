@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
+from backend.domain.trajectory import points_table
 from backend.stores.spec import StoreSpec
-from backend.trajectories.schema import POINT_SCHEMA
 from worker.localize.artifact import load_artifact
 from worker.localize.errors import LocalizationError
 from worker.localize.localizer import Localizer
@@ -50,41 +50,6 @@ def _check_store(store: StoreSpec, model_store: StoreSpec) -> None:
             f"the model was trained for store {model_store.slug!r} with {len(model_store.zones)} zones, "
             f"but store {store.slug!r} has {len(store.zones)}; retrain the store's model"
         )
-
-
-def points_table(
-    frame_index: np.ndarray,
-    t: np.ndarray,
-    xy: np.ndarray,
-    uv: np.ndarray,
-    zone_id: np.ndarray,
-    zone_conf: np.ndarray,
-    sigma: np.ndarray,
-    store_id: str,
-    source: str = "localized",
-) -> pa.Table:
-    """Trajectory rows in POINT_SCHEMA (session_id and ts null)."""
-    n = len(frame_index)
-    uvn = uv / np.maximum(np.linalg.norm(uv, axis=1, keepdims=True), 1e-12)
-    heading = np.degrees(np.arctan2(uvn[:, 1], uvn[:, 0]))
-    heading = np.where(heading <= -180.0, 180.0, heading)
-    cols = {
-        "session_id": pa.nulls(n, pa.string()),
-        "store_id": pa.array([store_id] * n, pa.string()),
-        "frame_index": pa.array(np.asarray(frame_index, np.int32)),
-        "t": pa.array(np.asarray(t, np.float64)),
-        "ts": pa.nulls(n, pa.timestamp("us", tz="UTC")),
-        "x": pa.array(xy[:, 0].astype(np.float32)),
-        "y": pa.array(xy[:, 1].astype(np.float32)),
-        "u": pa.array(uvn[:, 0].astype(np.float32)),
-        "v": pa.array(uvn[:, 1].astype(np.float32)),
-        "heading_deg": pa.array(heading.astype(np.float32)),
-        "zone_id": pa.array(np.asarray(zone_id, np.int16)),
-        "zone_confidence": pa.array(np.asarray(zone_conf, np.float32)),
-        "position_sigma_m": pa.array(np.asarray(sigma, np.float32)),
-        "source": pa.array([source] * n, pa.string()),
-    }
-    return pa.table(cols, schema=POINT_SCHEMA)
 
 
 def localize_video_timed(
@@ -131,14 +96,15 @@ def localize_video_timed(
     t0 = time.perf_counter()
     progress(95.0, "write")
     table = points_table(
-        dec.frame_index,
-        dec.t,
-        track.xy,
-        track.uv,
-        track.zone_id,
-        track.zone_confidence,
-        track.position_sigma_m,
-        store.slug,
+        store_id=store.slug,
+        frame_index=dec.frame_index,
+        t=dec.t,
+        xy=track.xy,
+        uv=track.uv,
+        zone_id=track.zone_id,
+        zone_confidence=track.zone_confidence,
+        position_sigma_m=track.position_sigma_m,
+        source="localized",
     )
     times["write"] = time.perf_counter() - t0
     progress(100.0, "write")

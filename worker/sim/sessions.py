@@ -12,8 +12,11 @@ from dataclasses import dataclass
 import numpy as np
 import pyarrow as pa
 
+from backend.domain import trajectory
+from backend.domain.dwell import dwell_by_zone
+from backend.domain.trajectory import POINT_SCHEMA
+from backend.domain.zones import zone_of_points
 from backend.stores.spec import StoreSpec
-from backend.trajectories.schema import POINT_SCHEMA
 from worker.sim import geometry
 from worker.sim.paths import Planner, Track
 from worker.sim.textures import rng_for
@@ -155,32 +158,18 @@ def points_table(
     samples: dict[str, np.ndarray],
     source: str,
 ) -> pa.Table:
-    """Samples of one session as a POINT_SCHEMA table."""
-    n = len(samples["t"])
-    t = samples["t"].astype(np.float64)
-    start_us = int(start.timestamp() * 1_000_000)
-    heading = np.degrees(np.arctan2(samples["v"], samples["u"]))
-    heading = np.where(heading <= -180.0, heading + 360.0, heading)
-    zone = geometry.zone_of(spec, samples["x"], samples["y"])
-    cols = {
-        "session_id": pa.array([session_id] * n, pa.string()),
-        "store_id": pa.array([spec.slug] * n, pa.string()),
-        "frame_index": pa.array(np.arange(n, dtype=np.int32)),
-        "t": pa.array(t),
-        "ts": pa.array(
-            start_us + np.round(t * 1_000_000).astype(np.int64), pa.timestamp("us", tz="UTC")
-        ),
-        "x": pa.array(samples["x"].astype(np.float32)),
-        "y": pa.array(samples["y"].astype(np.float32)),
-        "u": pa.array(samples["u"].astype(np.float32)),
-        "v": pa.array(samples["v"].astype(np.float32)),
-        "heading_deg": pa.array(heading.astype(np.float32)),
-        "zone_id": pa.array(zone.astype(np.int16)),
-        "zone_confidence": pa.array(np.ones(n, np.float32)),
-        "position_sigma_m": pa.array(np.zeros(n, np.float32)),
-        "source": pa.array([source] * n, pa.string()),
-    }
-    return pa.Table.from_pydict(cols, schema=POINT_SCHEMA)
+    """Samples of one session (``Track.sample``) as trajectory rows, zones by the domain rule."""
+    xy = np.stack([samples["x"], samples["y"]], axis=1)
+    return trajectory.points_table(
+        store_id=spec.slug,
+        t=samples["t"],
+        xy=xy,
+        uv=np.stack([samples["u"], samples["v"]], axis=1),
+        zone_id=zone_of_points(spec, xy),
+        source=source,
+        session_id=session_id,
+        start=start,
+    )
 
 
 def simulate_shopper_sessions(
@@ -212,11 +201,13 @@ def simulate_shopper_sessions(
 def dwell_and_visits(
     zone_ids: np.ndarray, t: np.ndarray, duration: float, names: dict[int, str]
 ) -> tuple[dict[str, object], list[dict[str, object]]]:
-    """Seconds per zone (each sample owns the time until the next) and the zone visit sequence."""
-    dt_s = np.diff(np.r_[t, duration])
-    per: dict[int, float] = {}
-    for z, d in zip(zone_ids.tolist(), dt_s.tolist(), strict=True):
-        per[int(z)] = per.get(int(z), 0.0) + float(d)
+    """Seconds per zone and the zone visit sequence (``backend.domain.dwell``: each sample holds
+    until the next, the last until ``duration``; samples in no zone count for none)."""
+    zone_ids = np.asarray(zone_ids, np.int64)
+    n_zones = int(zone_ids.max()) + 1 if len(zone_ids) else 0
+    seconds = dwell_by_zone(t, zone_ids, n_zones, end=duration, max_gap_s=None)
+    present = sorted({int(z) for z in zone_ids.tolist() if z >= 0})
+    per = {z: float(seconds[z]) for z in present}
     dwell = {
         "total_s": round(float(duration), 3),
         "zones": [
