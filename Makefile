@@ -40,6 +40,8 @@ chromium:
 lint: venv
 	.venv/bin/ruff check $(PY_PATHS)
 	.venv/bin/ruff format --check $(PY_PATHS)
+	# import contracts in pyproject [tool.importlinter] (docs/architecture.md)
+	PYTHONPATH=$(CURDIR) .venv/bin/lint-imports
 
 typecheck: venv
 	.venv/bin/mypy

@@ -105,7 +105,7 @@ def register_demo_sessions(settings: Settings, store_dir: Path) -> None:
                     status=SessionStatus.written.value,
                     start_ts=start,
                     duration_s=float(meta.get("duration_s", 0.0)),
-                    frames=int(meta.get("frames", 0)),
+                    frames=int(meta["frame_count"]),  # meta.json as worker.sim.generate writes it
                     trajectory_path=str(dest.relative_to(settings.data_dir)),
                     summary={
                         "from": "demo store ground truth",
@@ -119,7 +119,7 @@ def _copy_with_session_id(src: Path, dest: Path, session_id: str) -> None:
     import pyarrow as pa
     import pyarrow.parquet as pq
 
-    from backend.trajectories.schema import write_parquet_atomic
+    from backend.domain.trajectory import write_parquet_atomic
 
     table = pq.read_table(src)
     table = table.set_column(

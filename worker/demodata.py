@@ -14,8 +14,8 @@ import click
 import numpy as np
 import pyarrow.compute as pc
 
-from backend.stores.spec import StoreSpec
-from backend.trajectories.schema import write_parquet_atomic
+from backend.domain.spec import StoreSpec
+from backend.domain.trajectory import write_parquet_atomic
 
 
 @click.command()

@@ -24,7 +24,7 @@ from backend.analytics.definitions import (
 from backend.analytics.ingest import derive_points, derive_tables
 from backend.analytics.visits import STAYS_DDL
 from backend.core.memory import release_free_memory
-from backend.trajectories.schema import COLUMNS
+from backend.domain.trajectory import COLUMNS
 
 __all__ = [
     "CELL_SIZES_M",

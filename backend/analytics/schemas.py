@@ -5,7 +5,7 @@ from __future__ import annotations
 from pydantic import BaseModel, Field
 
 from backend.analytics.filters import AnalyticsFilters
-from backend.stores.spec import StoreSpec
+from backend.domain.spec import StoreSpec
 
 
 class ZoneInfo(BaseModel):

@@ -15,8 +15,8 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from backend.stores.spec import StoreSpec, Zone
-from backend.trajectories.schema import POINT_SCHEMA
+from backend.domain.spec import StoreSpec, Zone
+from backend.domain.trajectory import POINT_SCHEMA
 
 PALETTE = (
     "#1f77b4",

@@ -20,7 +20,7 @@ from collections.abc import Sequence
 
 import numpy as np
 
-from backend.stores.spec import StoreSpec
+from backend.domain.spec import StoreSpec
 
 Poly = Sequence[tuple[float, float]]
 NO_ZONE = -1

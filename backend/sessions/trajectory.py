@@ -8,7 +8,7 @@ from collections.abc import Iterator
 from typing import Any
 
 from backend.analytics.db import AnalyticsDB
-from backend.trajectories.schema import COLUMNS
+from backend.domain.trajectory import COLUMNS
 
 POINT_SQL = f"SELECT {', '.join(COLUMNS)} FROM points WHERE session_id = ? ORDER BY frame_index"
 

@@ -9,8 +9,8 @@ from pathlib import Path
 from sqlalchemy import select
 from sqlalchemy.orm import Session, selectinload
 
+from backend.domain.spec import StoreSpec
 from backend.stores.models import Store, StoreZone
-from backend.stores.spec import StoreSpec
 
 
 def get_store(db: Session, store_id: str) -> Store | None:

@@ -12,8 +12,8 @@ from backend.accounts.service import create_user
 from backend.api.main import create_app
 from backend.core.settings import Settings
 from backend.db.session import session_scope
+from backend.domain.spec import StoreSpec, Zone
 from backend.stores.service import upsert_store
-from backend.stores.spec import StoreSpec, Zone
 
 PASSWORDS = {r.value: f"{r.value}-password-1" for r in Role}
 STORE_ID = "corner"

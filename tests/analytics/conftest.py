@@ -13,7 +13,7 @@ import pytest
 from backend.analytics.db import AnalyticsDB
 from backend.analytics.schemas import StoreGeometry
 from backend.analytics.synthetic import GridStore, write_sessions
-from backend.trajectories.schema import POINT_SCHEMA, write_parquet_atomic
+from backend.domain.trajectory import POINT_SCHEMA, write_parquet_atomic
 
 STORE = GridStore()
 MONDAY = datetime(2026, 3, 2, 9, 0, tzinfo=UTC)

@@ -17,7 +17,7 @@ from fastapi.testclient import TestClient
 from backend.analytics.db import AnalyticsDB
 from backend.analytics.endpoints import get_store_spec_for, router
 from backend.analytics.schemas import StoreGeometry
-from backend.stores.spec import ImageRef
+from backend.domain.spec import ImageRef
 from tests.analytics.conftest import MONDAY, STORE, ingest_tables, session_table, zone_centre
 
 

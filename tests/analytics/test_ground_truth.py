@@ -21,9 +21,8 @@ from backend.analytics.exports import dataset_batches
 from backend.analytics.filters import AnalyticsFilters
 from backend.analytics.schemas import StoreGeometry
 from backend.analytics.transitions import transitions
-from backend.stores.spec import StoreSpec
-
-generate = pytest.importorskip("worker.sim.generate").generate
+from backend.domain.spec import StoreSpec
+from worker.sim.generate import generate
 
 
 @pytest.fixture(scope="session")
@@ -98,3 +97,29 @@ def test_ground_truth_sessions_reproduce_their_dwell_and_transitions(
             assert [e.zone_id for e in tr.exits] == [seq[-1]["zone_id"]]
     finally:
         db.close()
+
+
+def test_demo_ground_truth_sessions_show_their_frames(tiny_demo: Path, settings) -> None:  # type: ignore[no-untyped-def]
+    """`make demo` registers each session's ground truth; the session list shows its frames
+    (it showed 0: the reader looked for `frames`, the generator writes `frame_count`)."""
+    import pyarrow.parquet as pq
+    from sqlalchemy import select
+
+    from backend.db.session import session_scope
+    from backend.demo import register_demo_sessions
+    from backend.sessions.models import CartSession
+    from backend.stores.service import register_store_dir
+
+    with session_scope(settings.sqlalchemy_url) as db:
+        register_store_dir(db, source_dir=tiny_demo, stores_root=settings.stores_dir)
+    register_demo_sessions(settings, tiny_demo)
+    with session_scope(settings.sqlalchemy_url, writes=False) as db:
+        rows = db.scalars(select(CartSession).where(CartSession.source == "ground_truth")).all()
+        got = {r.id: (r.frames, r.trajectory_path) for r in rows}
+    sessions = sorted(p for p in (tiny_demo / "sessions").iterdir() if p.is_dir())
+    assert len(got) == len(sessions) > 0
+    for sess in sessions:
+        meta = json.loads((sess / "meta.json").read_text())
+        frames, path = got[f"gt-{meta['session_id']}"]
+        assert frames == meta["frame_count"] == pq.read_metadata(settings.data_dir / path).num_rows
+        assert frames > 0

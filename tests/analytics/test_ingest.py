@@ -11,7 +11,7 @@ from backend.analytics.db import CELL_SIZES_M, AnalyticsDB
 from backend.analytics.dwell import dwell
 from backend.analytics.filters import AnalyticsFilters
 from backend.analytics.schemas import StoreGeometry
-from backend.trajectories.schema import write_parquet_atomic
+from backend.domain.trajectory import write_parquet_atomic
 from tests.analytics.conftest import STORE, session_table, zone_centre
 
 F = AnalyticsFilters(store_id=STORE.slug)

@@ -12,10 +12,10 @@ from fastapi.testclient import TestClient
 from backend.api.main import create_app
 from backend.core.settings import Settings
 from backend.db.session import session_scope
+from backend.domain.spec import StoreSpec
+from backend.domain.trajectory import POINT_SCHEMA, write_parquet_atomic
 from backend.sessions.models import CartSession
 from backend.stores.service import upsert_store
-from backend.stores.spec import StoreSpec
-from backend.trajectories.schema import POINT_SCHEMA, write_parquet_atomic
 from tests.api.test_upload_flow import STORE
 from tests.support.auth import login_admin
 from worker.scene.viewer import _yaw_wxyz

@@ -13,8 +13,8 @@ from fastapi.testclient import TestClient
 from backend.api.main import create_app
 from backend.core.settings import Settings
 from backend.db.session import session_scope
+from backend.domain.spec import StoreSpec
 from backend.stores.service import upsert_store
-from backend.stores.spec import StoreSpec
 from tests.conftest import settings_env
 from tests.support.auth import login_admin
 from tests.support.videos import write_video

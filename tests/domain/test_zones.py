@@ -8,7 +8,7 @@ import pytest
 
 from backend.analytics.synthetic import GridStore
 from backend.domain import zones
-from backend.stores.spec import StoreSpec
+from backend.domain.spec import StoreSpec
 from worker.localize import geometry as predicted
 from worker.sim import geometry as truth
 from worker.sim.store import build_demo_store

@@ -53,3 +53,25 @@ def test_lazy_commands_resolve_to_click_commands() -> None:
             module, attr = target.split(":")
             cmd = getattr(importlib.import_module(module), attr)
             assert isinstance(cmd, click.Command), name
+
+
+def test_import_contracts_name_every_part_of_backend() -> None:
+    """A new backend package cannot slip past the contracts: the domain and the offline worker
+    must be forbidden from every backend part but the shared domain library (and core)."""
+    import pkgutil
+    import tomllib
+
+    import backend
+
+    cfg = tomllib.loads((REPO / "pyproject.toml").read_text())["tool"]["importlinter"]
+    contracts = {c["id"]: c for c in cfg["contracts"]}
+    parts = {f"backend.{m.name}" for m in pkgutil.iter_modules(backend.__path__)}
+    assert "backend.domain" in parts
+    domain = set(contracts["domain-is-self-contained"]["forbidden_modules"])
+    assert parts - {"backend.domain"} <= domain, parts - domain
+    offline = set(contracts["offline-worker-only-through-domain"]["forbidden_modules"])
+    assert parts - {"backend.domain", "backend.core"} <= offline, parts - offline
+    assert {"duckdb", "sqlalchemy", "fastapi"} <= offline
+    assert {"worker", "torch", "cv2"} <= set(
+        contracts["backend-without-worker"]["forbidden_modules"]
+    )

@@ -16,10 +16,10 @@ from backend.accounts.service import create_user
 from backend.api.main import create_app
 from backend.db.migrate import upgrade
 from backend.db.session import session_scope
+from backend.domain.spec import StoreSpec
 from backend.jobs import queue as q
 from backend.sessions.models import CartSession
 from backend.stores.service import upsert_store
-from backend.stores.spec import StoreSpec
 from tests.api.test_upload_flow import STORE
 from tests.conftest import make_settings, settings_env
 from tests.support.auth import ADMIN, login_admin

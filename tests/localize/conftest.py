@@ -7,7 +7,7 @@ import itertools
 import numpy as np
 import pytest
 
-from backend.stores.spec import StoreSpec
+from backend.domain.spec import StoreSpec
 
 
 def aisle_store() -> StoreSpec:

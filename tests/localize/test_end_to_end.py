@@ -11,11 +11,9 @@ import pytest
 from click.testing import CliRunner
 
 from backend.cli import main
-from backend.stores.spec import StoreSpec
-from backend.trajectories.schema import POINT_SCHEMA
+from backend.domain.spec import StoreSpec
+from backend.domain.trajectory import POINT_SCHEMA
 from worker.localize.geometry import inside_obstacle
-
-pytest.importorskip("worker.sim.cli", reason="the demo-store generator is not in this tree yet")
 
 
 @pytest.fixture(scope="module")
@@ -53,6 +51,11 @@ def test_trained_tiny_model_localizes_a_session_video(tiny_store: Path, tmp_path
     assert res.exit_code == 0, res.output
     metrics = json.loads((model / "metrics.json").read_text())
     assert metrics["val"]["posenet"]["pos_mean_m"] is not None
+    # The tiny store needs more than the 10 requested epochs to reach min_steps; the file says
+    # how many ran.
+    assert metrics["epochs_configured"] == 10
+    per_epoch = -(-metrics["train_rows"] // 256)
+    assert metrics["epochs"] > 10 and metrics["epochs"] * per_epoch >= 1500
 
     session = sorted(p for p in (tiny_store / "sessions").iterdir() if p.is_dir())[0]
     video = next(session / n for n in ("video.mp4", "video.webm") if (session / n).exists())

@@ -23,9 +23,9 @@ from sqlalchemy import func, select
 
 from backend.core.settings import Settings
 from backend.db.session import session_scope
+from backend.domain.trajectory import POINT_SCHEMA, write_parquet_atomic
 from backend.jobs.models import Job
 from backend.sessions.models import CartSession, SessionStatus
-from backend.trajectories.schema import POINT_SCHEMA, write_parquet_atomic
 from backend.videos.models import Video
 from tests.accounts.helpers import STORE_ID, admin_bearer, api, bearer
 from tests.conftest import settings_env

@@ -12,8 +12,8 @@ import numpy as np
 import pyarrow.parquet as pq
 import pytest
 
-from backend.stores.spec import StoreSpec
-from backend.trajectories.schema import POINT_SCHEMA
+from backend.domain.spec import StoreSpec
+from backend.domain.trajectory import POINT_SCHEMA
 from worker.sim import geometry
 from worker.sim.generate import generate, generate_sessions
 from worker.sim.render import Renderer

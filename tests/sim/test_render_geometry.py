@@ -106,3 +106,29 @@ def test_rearranged_shelves_change_facings_not_geometry(renderer: Renderer) -> N
     changed = np.mean(np.any(a != b, axis=2))
     assert 0.03 < changed < 0.9
     assert np.array_equal(da, db)
+
+
+def test_render_bench_times_the_post_effects_it_names_and_a_fair_naive_loop() -> None:
+    """`egocart bench render` renders with noise, motion blur and JPEG (it ran clean frames
+    while saying otherwise), and its naive loop still draws the ray caster's image."""
+    from click.testing import CliRunner
+
+    from worker.sim.bench import POSES, POST_EFFECTS, bench_render, r_pose, render_naive
+
+    assert POST_EFFECTS.noise_sigma > 0 and POST_EFFECTS.jpeg_quality is not None
+    assert POST_EFFECTS.speed_mps > 0 and POST_EFFECTS.turn_rate_rps > 0
+    small = Renderer(st.build_demo_store(), 48, 36)
+    clean, _ = small.render(*POSES[2])
+    post, _ = small.render(*POSES[2], POST_EFFECTS)
+    plain, _ = small.render(*POSES[2], Conditions(noise_sigma=POST_EFFECTS.noise_sigma, seed=0))
+    assert np.abs(post.astype(int) - clean).mean() > np.abs(plain.astype(int) - clean).mean()
+    img_n, dep_n = render_naive(small, *POSES[2])
+    img_v, dep_v = small._cast(*r_pose(POSES[2]), small.faces, small._atlas0)
+    np.testing.assert_allclose(dep_n, dep_v, atol=1e-3)
+    assert np.mean(np.all(np.abs(img_n - img_v) < 0.5, axis=2)) > 0.99
+    res = CliRunner().invoke(
+        bench_render,
+        ["--frames", "2", "--naive-frames", "1", "--width", "48", "--height", "36", "--no-pin"],
+    )
+    assert res.exit_code == 0, res.output
+    assert "noise, blur, JPEG" in res.output and "pixels identical" in res.output

@@ -6,7 +6,7 @@ import datetime as dt
 
 import numpy as np
 
-from backend.trajectories.schema import POINT_SCHEMA
+from backend.domain.trajectory import POINT_SCHEMA
 from worker.sim import geometry
 from worker.sim.sessions import simulate_shopper_sessions
 from worker.sim.store import build_demo_store, occupancy_grid

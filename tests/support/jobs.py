@@ -36,8 +36,8 @@ def write_trajectory(ctx: JobContext) -> None:
     import pyarrow as pa
 
     from backend.db.session import session_scope
+    from backend.domain.trajectory import POINT_SCHEMA, write_parquet_atomic
     from backend.sessions.models import CartSession
-    from backend.trajectories.schema import POINT_SCHEMA, write_parquet_atomic
 
     p = ctx.job.payload
     n, sid, offset = int(p["n"]), str(p["session_id"]), float(p.get("offset", 0.0))

@@ -9,7 +9,7 @@ from typing import Any
 
 import torch
 
-from backend.stores.spec import StoreSpec
+from backend.domain.spec import StoreSpec
 from worker.localize.errors import LocalizationError
 from worker.localize.model import PoseModel
 from worker.localize.retrieval import RetrievalIndex

@@ -129,7 +129,7 @@ def evaluate_sessions(data: Path, model_dir: Path, sample_fps: float, limit: int
     """Localize demo session videos end to end; dwell error and speed per stage."""
     import pyarrow.parquet as pq
 
-    from backend.stores.spec import StoreSpec
+    from backend.domain.spec import StoreSpec
     from worker.localize.artifact import STORE
     from worker.localize.pipeline import get_localizer, localize_video_timed
     from worker.localize.video import decode_sampled

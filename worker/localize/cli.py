@@ -52,8 +52,8 @@ def localize(
     from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 
     from backend.core.settings import get_settings
-    from backend.stores.spec import StoreSpec
-    from backend.trajectories.schema import write_parquet_atomic
+    from backend.domain.spec import StoreSpec
+    from backend.domain.trajectory import write_parquet_atomic
     from worker.localize.artifact import STORE
     from worker.localize.errors import LocalizationError
     from worker.localize.pipeline import localize_video_timed

@@ -15,8 +15,8 @@ import cv2
 import numpy as np
 from scipy import ndimage
 
+from backend.domain.spec import StoreSpec
 from backend.domain.zones import zone_of_points as zone_of_points
-from backend.stores.spec import StoreSpec
 
 _SHIFT = 4  # fixed-point bits for cv2.fillPoly, so polygon corners keep sub-cell precision
 

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numpy as np
 import torch
@@ -12,22 +11,9 @@ from worker.localize.artifact import ModelArtifact
 from worker.localize.backbone import FeatureExtractor, embed, retrieval_embedding
 from worker.localize.geometry import StoreGrid, rasterize, zone_of_points
 from worker.localize.model import PosePredictions
-from worker.localize.retrieval import nn_temporal, resolve_temporal
 from worker.localize.smoother import Observations, SequenceSmoother, SmoothedTrack
 
 N_CANDIDATES = 8
-
-
-@dataclass
-class FrameEstimates:
-    """Every method's per-frame answer for one sequence of frames."""
-
-    pose: PosePredictions
-    knn_xy: np.ndarray
-    knn_uv: np.ndarray
-    temporal_xy: np.ndarray
-    temporal_uv: np.ndarray
-    smoothed: SmoothedTrack | None
 
 
 class Localizer:
@@ -84,18 +70,3 @@ class Localizer:
             rows = np.nonzero(inside)[0]
             track.zone_confidence[rows] = track.zone_posterior[rows, exact[rows]]
         return track
-
-    def all_methods(self, feats: np.ndarray, dt: float, radius_m: float = 4.0) -> FrameEstimates:
-        """Every method of the benchmark on one continuous run of frames."""
-        pose, obs, idx = self.observations(feats)
-        top1 = idx[:, 0]
-        chosen = nn_temporal(self.art.index, retrieval_embedding(feats), radius_m)
-        txy, tuv = resolve_temporal(self.art.index, chosen)
-        return FrameEstimates(
-            pose=pose,
-            knn_xy=self.art.index.xy[top1],
-            knn_uv=self.art.index.uv[top1],
-            temporal_xy=txy,
-            temporal_uv=tuv,
-            smoothed=self.smooth(obs, dt),
-        )

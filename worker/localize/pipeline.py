@@ -15,8 +15,8 @@ from pathlib import Path
 import numpy as np
 import pyarrow as pa
 
+from backend.domain.spec import StoreSpec
 from backend.domain.trajectory import points_table
-from backend.stores.spec import StoreSpec
 from worker.localize.artifact import load_artifact
 from worker.localize.errors import LocalizationError
 from worker.localize.localizer import Localizer

@@ -15,7 +15,7 @@ import cv2
 import numpy as np
 import pyarrow.parquet as pq
 
-from backend.stores.spec import StoreSpec
+from backend.domain.spec import StoreSpec
 
 CAMERA_HEIGHT_M = 1.0
 HFOV_DEG = 90.0

@@ -9,8 +9,21 @@ import click
 import numpy as np
 
 from worker.sim import textures as tx
-from worker.sim.render import Renderer
+from worker.sim.render import Conditions, Renderer
 from worker.sim.store import build_demo_store
+
+# What a mapping-day frame goes through after the ray cast: vignette, exposure and white
+# balance, motion blur from driving (zoom) and turning (smear), sensor noise and JPEG.
+POST_EFFECTS = Conditions(
+    exposure=1.02,
+    white_balance=(1.05, 1.0, 0.95),
+    noise_sigma=2.0,
+    speed_mps=1.0,
+    turn_rate_rps=0.6,
+    exposure_time_s=1 / 30,
+    jpeg_quality=85,
+    seed=0,
+)
 
 POSES = [
     (12.8, 8.0, 0.0, 1.0),
@@ -27,7 +40,8 @@ POSES = [
 def render_naive(
     r: Renderer, px: float, py: float, u: float, v: float
 ) -> tuple[np.ndarray, np.ndarray]:
-    """The same image, one pixel at a time: every face tested per pixel, nearest covering face wins."""
+    """The same ray cast, one pixel at a time: per column the ray meets every face, per pixel the
+    nearest face covering that height wins (no post effects: compare with ``Renderer._cast``)."""
     u, v = r.check_pose(px, py, u, v)
     f = r.faces
     atlas = r._atlas0
@@ -36,17 +50,19 @@ def render_naive(
     img = np.zeros((r.H, r.W, 3), np.float32)
     depth = np.zeros((r.H, r.W), np.float32)
     for col in range(r.W):
+        # Per column: the ray and its crossing with every face (shared by all rows).
+        dx, dy = u + r.xc[col] * v, v - r.xc[col] * u
+        relx, rely = f.a[:, 0] - px, f.a[:, 1] - py
+        denom = dx * f.e[:, 1] - dy * f.e[:, 0]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            t = (relx * f.e[:, 1] - rely * f.e[:, 0]) / denom
+            s = (relx * dy - rely * dx) / denom
+        ok_col = ((dx * f.n[:, 0] + dy * f.n[:, 1]) < 0) & (t > 1e-6) & (s >= 0) & (s <= 1)
         for row in range(r.H):
-            dx, dy = u + r.xc[col] * v, v - r.xc[col] * u
+            # Per pixel: the height the ray reaches on each face, and the nearest covering one.
             yr = r.yr[row]
-            relx, rely = f.a[:, 0] - px, f.a[:, 1] - py
-            denom = dx * f.e[:, 1] - dy * f.e[:, 0]
-            with np.errstate(divide="ignore", invalid="ignore"):
-                t = (relx * f.e[:, 1] - rely * f.e[:, 0]) / denom
-                s = (relx * dy - rely * dx) / denom
             z = r.cam_h - yr * t
-            ok = ((dx * f.n[:, 0] + dy * f.n[:, 1]) < 0) & (t > 1e-6) & (s >= 0) & (s <= 1)
-            ok &= (z >= f.z0) & (z <= f.z1)
+            ok = ok_col & (z >= f.z0) & (z <= f.z1)
             tp = r.cam_h / yr if yr > 0 else (r.ceiling - r.cam_h) / -yr
             if ok.any():
                 i = int(np.flatnonzero(ok)[np.argmin(t[ok])])
@@ -83,15 +99,17 @@ def render_naive(
 )
 @click.option("--width", type=int, default=320, show_default=True)
 @click.option("--height", type=int, default=240, show_default=True)
-def bench_render(frames: int, naive_frames: int, width: int, height: int) -> None:
-    """Frames/s of the vectorized ray caster vs a per-pixel Python loop, on one core, same run."""
-    if hasattr(os, "sched_setaffinity"):
+@click.option("--pin/--no-pin", default=True, show_default=True, help="Run on one core.")
+def bench_render(frames: int, naive_frames: int, width: int, height: int, pin: bool) -> None:
+    """Frames/s of the vectorized renderer (with noise, motion blur and JPEG) and of its ray
+    cast alone vs a per-pixel Python loop, on one core, same run."""
+    if pin and hasattr(os, "sched_setaffinity"):
         os.sched_setaffinity(0, {min(os.sched_getaffinity(0))})
     r = Renderer(build_demo_store(), width, height)
-    r.render(*POSES[0])  # warm caches
+    r.render(*POSES[0], POST_EFFECTS)  # warm caches
     t0 = time.perf_counter()
     for i in range(frames):
-        r.render(*POSES[i % len(POSES)])
+        r.render(*POSES[i % len(POSES)], POST_EFFECTS)
     vec_s = (time.perf_counter() - t0) / frames
     t0 = time.perf_counter()
     for i in range(frames):
@@ -108,7 +126,7 @@ def bench_render(frames: int, naive_frames: int, width: int, height: int) -> Non
     naive_s = (time.perf_counter() - t0) / max(naive_frames, 1)
     click.echo(f"resolution {width}x{height}, one core, {len(r.faces.z0)} faces")
     click.echo(
-        f"vectorized render (with post effects): {1 / vec_s:8.1f} frames/s  ({vec_s * 1000:.1f} ms)"
+        f"vectorized render + noise, blur, JPEG: {1 / vec_s:8.1f} frames/s  ({vec_s * 1000:.1f} ms)"
     )
     click.echo(
         f"vectorized ray cast only:              {1 / cast_s:8.1f} frames/s  ({cast_s * 1000:.1f} ms)"

@@ -22,8 +22,8 @@ import pyarrow as pa
 import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
 
-from backend.stores.spec import StoreSpec
-from backend.trajectories.schema import write_parquet_atomic
+from backend.domain.spec import StoreSpec
+from backend.domain.trajectory import write_parquet_atomic
 from worker.sim import geometry, routes
 from worker.sim.paths import Planner, Track, drive_waypoints
 from worker.sim.render import Conditions, Figure, Renderer

@@ -14,9 +14,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from backend.domain.spec import StoreSpec
 from backend.domain.zones import points_in_polygon as points_in_polygon
 from backend.domain.zones import zone_of as zone_of
-from backend.stores.spec import StoreSpec
 
 Poly = Sequence[tuple[float, float]]
 

@@ -16,7 +16,7 @@ import numpy as np
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import dijkstra
 
-from backend.stores.spec import StoreSpec
+from backend.domain.spec import StoreSpec
 from worker.sim import geometry
 
 Pt = tuple[float, float]

@@ -15,7 +15,7 @@ from dataclasses import dataclass, field
 import cv2
 import numpy as np
 
-from backend.stores.spec import StoreSpec
+from backend.domain.spec import StoreSpec
 from worker.sim import textures as tx
 from worker.sim.store import CEILING_M, FAMILY
 

@@ -14,9 +14,9 @@ import pyarrow as pa
 
 from backend.domain import trajectory
 from backend.domain.dwell import dwell_by_zone
+from backend.domain.spec import StoreSpec
 from backend.domain.trajectory import POINT_SCHEMA
 from backend.domain.zones import zone_of_points
-from backend.stores.spec import StoreSpec
 from worker.sim import geometry
 from worker.sim.paths import Planner, Track
 from worker.sim.textures import rng_for

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageDraw
 
-from backend.stores.spec import ImageRef, Obstacle, StoreSpec, Zone
+from backend.domain.spec import ImageRef, Obstacle, StoreSpec, Zone
 from worker.sim import geometry
 
 WIDTH_M = 34.0

@@ -11,7 +11,7 @@ import click
 import numpy as np
 
 from backend.core.settings import get_settings
-from backend.stores.spec import StoreSpec
+from backend.domain.spec import StoreSpec
 
 
 def _load_store(store_id: str, data: Path | None, store_json: Path | None) -> StoreSpec:

@@ -13,7 +13,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from backend.stores.spec import StoreSpec
+from backend.domain.spec import StoreSpec
 from worker.localize.artifact import save_artifact
 from worker.localize.backbone import (
     DEFAULT_INPUT_HW,
@@ -107,6 +107,13 @@ def extract_features(
     return clean, aug
 
 
+def heads_epochs(n_rows: int, cfg: TrainConfig) -> int:
+    """Epochs the heads train for: ``cfg.epochs``, more when a small store would otherwise get
+    fewer than ``cfg.min_steps`` optimizer steps (the heads are cheap: 256-wide inputs)."""
+    per_epoch = max(1, int(np.ceil(n_rows / cfg.batch_size)))
+    return max(cfg.epochs, int(np.ceil(cfg.min_steps / per_epoch)))
+
+
 def fit_heads(
     feats: np.ndarray,
     xy: np.ndarray,
@@ -131,8 +138,7 @@ def fit_heads(
         xp = head.project(x)
     opt = torch.optim.AdamW(head.parameters(), lr=cfg.lr, weight_decay=1e-4)
     per_epoch = int(np.ceil(len(xp) / cfg.batch_size))
-    # Small stores still get enough optimizer steps (the heads are cheap: 256-wide inputs).
-    epochs = max(cfg.epochs, int(np.ceil(cfg.min_steps / per_epoch)))
+    epochs = heads_epochs(len(xp), cfg)
     steps = epochs * per_epoch
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.lr, total_steps=max(1, steps))
     gen = torch.Generator().manual_seed(cfg.seed)
@@ -222,7 +228,9 @@ def train_store_model(
         "train_frames": len(tr),
         "val_frames": len(va),
         "augment_copies": c,
-        "epochs": cfg.epochs,
+        "epochs": heads_epochs(len(x_tr), cfg),  # run, not configured
+        "epochs_configured": cfg.epochs,
+        "train_rows": len(x_tr),
         "train_seconds": round(train_s, 1),
         "feature_seconds": round(t_feat, 1),
         "val": val,
