@@ -9,7 +9,7 @@ from typing import Any
 
 from backend.analytics.db import AnalyticsDB
 from backend.analytics.exports import escape_cell
-from backend.trajectories.schema import COLUMNS
+from backend.domain.trajectory import COLUMNS
 
 POINT_SQL = f"SELECT {', '.join(COLUMNS)} FROM points WHERE session_id = ? ORDER BY frame_index"
 
