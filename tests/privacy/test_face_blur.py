@@ -7,6 +7,7 @@ from pathlib import Path
 
 import cv2
 import numpy as np
+import pytest
 
 from tests.support.faces import face_image
 from worker.privacy.faces import blur_faces, detect_faces
@@ -42,3 +43,19 @@ def test_playback_frames_of_a_video_have_no_detectable_face(tmp_path: Path) -> N
         assert jpg is not None and jpg.shape == (240, 320, 3)
         assert detect_faces(jpg) == [], entry
     assert not (tmp_path / "frames" / "s1.tmp").exists()
+
+
+@pytest.mark.parametrize("size", [(1280, 720), (1920, 1080)])
+def test_faces_in_hd_frames_are_found_at_the_working_resolution(size: tuple[int, int]) -> None:
+    """Cart cameras record 720p and 1080p: the detector works on a bounded copy, boxes scale up."""
+    img = face_image(size[1] / 240 * 0.9, size)  # a face about 60 % of the frame high
+    boxes = detect_faces(img)
+    assert len(boxes) >= 1
+    x, y, w, h = boxes[0]
+    cx, cy = size[0] // 2, size[1] // 2
+    assert x < cx < x + w and y < cy < y + h, "the box is where the face is, in frame pixels"
+    assert w > size[0] / 8, "the box is scaled back to the frame, not left at working size"
+    out, n = blur_faces(img)
+    assert n == len(boxes) and detect_faces(out) == []
+    small = cv2.resize(out, (320, round(320 * size[1] / size[0])), interpolation=cv2.INTER_AREA)
+    assert detect_faces(small) == [], "nor on the playback-sized copy"

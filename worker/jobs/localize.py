@@ -21,7 +21,7 @@ from worker.jobs.context import JobContext
 from worker.jobs.errors import JobFailed
 from worker.video.decode import iter_sampled_frames
 from worker.video.probe import VideoRejected, probe
-from worker.video.thumbnails import write_session_frames
+from worker.video.thumbnails import PlaybackWriter
 
 
 def run(ctx: JobContext) -> None:
@@ -85,25 +85,27 @@ def run(ctx: JobContext) -> None:
     from worker.localize.errors import LocalizationError
     from worker.localize.pipeline import localize_video
 
+    # One decode pass: each sampled frame goes to the model and, at playback size with faces
+    # blurred, into the session's frame folder (the same frames as the trajectory's points).
+    playback = PlaybackWriter(settings.frames_dir / sid)
     try:
         table = localize_video(
             path,
             store=spec,
             model_dir=model_dir,
             sample_fps=settings.sample_fps,
-            progress=lambda p, stage: ctx.progress(2 + 0.83 * p, stage),
+            progress=lambda p, stage: ctx.progress(2 + 0.93 * p, stage),
+            on_frame=playback.add,
         )
     except LocalizationError as exc:
+        playback.abort()
         _fail_session(url, sid, str(exc))
         raise JobFailed(str(exc)) from exc
-    ctx.progress(85, "frames", force=True)
-    frames = write_session_frames(
-        path,
-        settings.frames_dir / sid,
-        sample_fps=settings.sample_fps,
-        total=table.num_rows,
-        progress=lambda f: ctx.progress(85 + 11 * f, "frames"),
-    )
+    except BaseException:
+        playback.abort()
+        raise
+    ctx.progress(96, "frames", force=True)
+    frames = playback.commit()
     ctx.progress(97, "write", force=True)
     table = _complete(table, session_id=sid, store_id=store_id, start_ts=start_ts)
     out = write_parquet_atomic(table, settings.trajectories_dir / f"{sid}.parquet")

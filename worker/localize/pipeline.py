@@ -23,6 +23,9 @@ from worker.localize.localizer import Localizer
 from worker.localize.video import decode_sampled
 
 ProgressFn = Callable[[float, str], None]
+# Called with (source frame index, seconds, full-resolution BGR frame) for every sampled frame
+# of the one decode pass, e.g. worker.video.thumbnails.PlaybackWriter.add.
+FrameSink = Callable[[int, float, np.ndarray], None]
 
 
 def _silent(percent: float, stage: str) -> None:
@@ -95,8 +98,13 @@ def localize_video_timed(
     sample_fps: float,
     progress: ProgressFn = _silent,
     batch_size: int = 64,
+    on_frame: FrameSink | None = None,
 ) -> tuple[pa.Table, dict[str, float]]:
-    """localize_video plus the seconds spent in each stage."""
+    """localize_video plus the seconds spent in each stage.
+
+    Stages: decode (the one pass over the video), frames (time inside `on_frame`, i.e.
+    playback frames and face detection, measured within the decode pass), infer, smooth, write.
+    """
     if sample_fps <= 0:
         raise LocalizationError(f"sample rate must be positive, got {sample_fps}")
     loc = get_localizer(model_dir)
@@ -104,10 +112,24 @@ def localize_video_timed(
     times: dict[str, float] = {}
     t0 = time.perf_counter()
     progress(0.0, "decode")
+    sink_s = 0.0
+
+    def timed_sink(idx: int, t: float, frame: np.ndarray) -> None:
+        nonlocal sink_s
+        s0 = time.perf_counter()
+        assert on_frame is not None
+        on_frame(idx, t, frame)
+        sink_s += time.perf_counter() - s0
+
     dec = decode_sampled(
-        Path(video_path), sample_fps, loc.art.input_hw, lambda f: progress(30.0 * f, "decode")
+        Path(video_path),
+        sample_fps,
+        loc.art.input_hw,
+        lambda f: progress(30.0 * f, "decode"),
+        on_frame=timed_sink if on_frame is not None else None,
     )
-    times["decode"] = time.perf_counter() - t0
+    times["decode"] = time.perf_counter() - t0 - sink_s
+    times["frames"] = sink_s
 
     t0 = time.perf_counter()
     progress(30.0, "infer")
@@ -152,9 +174,15 @@ def localize_video(
     model_dir: Path,
     sample_fps: float,
     progress: ProgressFn,
+    on_frame: FrameSink | None = None,
 ) -> pa.Table:
     """Trajectory of one video with the store's model (see the module docstring for columns)."""
     table, _ = localize_video_timed(
-        video_path, store=store, model_dir=model_dir, sample_fps=sample_fps, progress=progress
+        video_path,
+        store=store,
+        model_dir=model_dir,
+        sample_fps=sample_fps,
+        progress=progress,
+        on_frame=on_frame,
     )
     return table

@@ -32,14 +32,21 @@ def decode_sampled(
     sample_fps: float,
     resize_hw: tuple[int, int] | None = None,
     progress: Callable[[float], None] | None = None,
+    on_frame: Callable[[int, float, np.ndarray], None] | None = None,
 ) -> DecodedVideo:
-    """Decode `path` at `sample_fps` (see worker.video.decode for the sampling rule)."""
+    """Decode `path` at `sample_fps` (see worker.video.decode for the sampling rule).
+
+    `on_frame(index, seconds, full_resolution_bgr)` sees every kept frame before it is resized
+    for the model, so one pass also feeds the playback frames and face detection.
+    """
     try:
         cap, fps, total = open_video(Path(path))
         cap.release()
         frames: list[np.ndarray] = []
         idx: list[int] = []
-        for i, _t, img in iter_sampled_frames(Path(path), sample_fps):
+        for i, t, img in iter_sampled_frames(Path(path), sample_fps):
+            if on_frame is not None:
+                on_frame(i, t, img)
             frames.append(resize_for_model(img, resize_hw))
             idx.append(i)
             if progress is not None and total > 0 and len(idx) % 25 == 0:

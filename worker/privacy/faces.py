@@ -23,23 +23,55 @@ def _detectors() -> tuple[cv2.CascadeClassifier, ...]:
     return tuple(out)
 
 
-def detect_faces(bgr: np.ndarray) -> list[tuple[int, int, int, int]]:
-    """Face boxes (x, y, w, h), frontal and profile, both facing directions."""
-    gray = cv2.equalizeHist(cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY))
+# The detectors run on a copy at most this wide, whatever the frame's size; boxes are scaled back
+# to the frame. The playback frames are 320 px wide, so this is 0.8x of them: measured on the
+# drawn faces of tests/support/faces.py at 12 sizes x 3 positions, 0.8x with minNeighbors=3
+# finds every face that the former full 320 px pass with minNeighbors=4 found, plus 7 more, in
+# about 0.65x its time (docs/throughput.md); 0.75x and 0.7x lost faces. Faces smaller than about
+# 30 px in a 320 px frame (the 24 px Haar window / 0.8) are below what either setting detects.
+WORK_WIDTH = 256
+MIN_NEIGHBORS = 3
+
+
+def detect_faces(bgr: np.ndarray, work_width: int = WORK_WIDTH) -> list[tuple[int, int, int, int]]:
+    """Face boxes (x, y, w, h) in `bgr`'s pixels, frontal and profile, both facing directions."""
+    gray = cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)
+    h0, w0 = gray.shape
+    scale = 1.0
+    if w0 > work_width:
+        scale = work_width / w0
+        gray = cv2.resize(
+            gray, (work_width, max(1, round(h0 * scale))), interpolation=cv2.INTER_AREA
+        )
+    gray = cv2.equalizeHist(gray)
     h, w = gray.shape
     min_side = max(12, min(h, w) // 20)
-    boxes: list[tuple[int, int, int, int]] = []
+    found: list[tuple[int, int, int, int]] = []
     for i, det in enumerate(_detectors()):
-        found = det.detectMultiScale(
-            gray, scaleFactor=1.1, minNeighbors=4, minSize=(min_side, min_side)
+        hits = det.detectMultiScale(
+            gray, scaleFactor=1.1, minNeighbors=MIN_NEIGHBORS, minSize=(min_side, min_side)
         )
-        boxes += [tuple(map(int, b)) for b in found]  # type: ignore[misc]
+        found += [tuple(map(int, b)) for b in hits]  # type: ignore[misc]
         if i == 1:  # profiles looking the other way
             flipped = det.detectMultiScale(
-                cv2.flip(gray, 1), scaleFactor=1.1, minNeighbors=4, minSize=(min_side, min_side)
+                cv2.flip(gray, 1),
+                scaleFactor=1.1,
+                minNeighbors=MIN_NEIGHBORS,
+                minSize=(min_side, min_side),
             )
-            boxes += [(w - int(x) - int(bw), int(y), int(bw), int(bh)) for x, y, bw, bh in flipped]
-    return boxes
+            found += [(w - int(x) - int(bw), int(y), int(bw), int(bh)) for x, y, bw, bh in flipped]
+    if scale == 1.0:
+        return found
+    inv = 1.0 / scale
+    return [
+        (
+            int(np.floor(x * inv)),
+            int(np.floor(y * inv)),
+            min(w0, int(np.ceil(bw * inv))),
+            min(h0, int(np.ceil(bh * inv))),
+        )
+        for x, y, bw, bh in found
+    ]
 
 
 def _grow_and_merge(

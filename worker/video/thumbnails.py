@@ -1,19 +1,69 @@
-"""Playback frames: the sampled frames, faces blurred, small JPEGs under data/frames/<session>/."""
+"""Playback frames: the sampled frames, faces blurred, small JPEGs under data/frames/<session>/.
+
+The localize job feeds `PlaybackWriter.add` from its single decode pass (the same frames the
+trajectory has, see worker.video.decode); `write_session_frames` decodes a video on its own.
+"""
 
 from __future__ import annotations
 
 import json
 import os
 import shutil
+import time
 from collections.abc import Callable
 from pathlib import Path
 
 import cv2
+import numpy as np
 
 from worker.privacy.faces import blur_faces
 from worker.video.decode import iter_sampled_frames
 
 THUMB_WIDTH = 320
+
+
+def thumbnail(frame: np.ndarray) -> np.ndarray:
+    """The frame at the playback width (never enlarged)."""
+    h, w = frame.shape[:2]
+    if w <= THUMB_WIDTH:
+        return frame
+    return cv2.resize(
+        frame, (THUMB_WIDTH, round(h * THUMB_WIDTH / w)), interpolation=cv2.INTER_AREA
+    )
+
+
+class PlaybackWriter:
+    """Collects blurred JPEGs in `<out_dir>.tmp`; `commit` replaces `out_dir` atomically."""
+
+    def __init__(self, out_dir: Path) -> None:
+        self.out_dir = Path(out_dir)
+        self.tmp = self.out_dir.with_name(self.out_dir.name + ".tmp")
+        shutil.rmtree(self.tmp, ignore_errors=True)
+        self.tmp.mkdir(parents=True)
+        self.index: list[dict[str, object]] = []
+        self.faces = 0
+        self.seconds = 0.0  # time spent here (resize, face detection, JPEG), for the benches
+
+    def add(self, idx: int, t: float, frame: np.ndarray) -> None:
+        t0 = time.perf_counter()
+        blurred, k = blur_faces(thumbnail(frame))
+        self.faces += k
+        ok, buf = cv2.imencode(".jpg", blurred, [cv2.IMWRITE_JPEG_QUALITY, 80])
+        if not ok:
+            raise ValueError(f"could not encode frame {idx}")
+        (self.tmp / f"{idx:07d}.jpg").write_bytes(buf.tobytes())
+        self.index.append({"frame_index": idx, "t": round(t, 4), "faces_blurred": k})
+        self.seconds += time.perf_counter() - t0
+
+    def commit(self) -> dict[str, int]:
+        (self.tmp / "index.json").write_text(json.dumps(self.index))
+        if self.out_dir.exists():
+            shutil.rmtree(self.out_dir)
+        os.replace(self.tmp, self.out_dir)
+        return {"frames": len(self.index), "faces_blurred": self.faces}
+
+    def abort(self) -> None:
+        shutil.rmtree(self.tmp, ignore_errors=True)
 
 
 def write_session_frames(
@@ -24,28 +74,14 @@ def write_session_frames(
     progress: Callable[[float], None] | None = None,
     total: int | None = None,
 ) -> dict[str, int]:
-    """Write blurred JPEG frames and an index; replaces a previous run's folder atomically."""
-    tmp = out_dir.with_name(out_dir.name + ".tmp")
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir(parents=True)
-    index, faces = [], 0
-    for n, (idx, t, frame) in enumerate(iter_sampled_frames(video, sample_fps), start=1):
-        h, w = frame.shape[:2]
-        if w > THUMB_WIDTH:
-            frame = cv2.resize(
-                frame, (THUMB_WIDTH, round(h * THUMB_WIDTH / w)), interpolation=cv2.INTER_AREA
-            )
-        blurred, k = blur_faces(frame)
-        faces += k
-        ok, buf = cv2.imencode(".jpg", blurred, [cv2.IMWRITE_JPEG_QUALITY, 80])
-        if not ok:
-            raise ValueError(f"could not encode frame {idx}")
-        (tmp / f"{idx:07d}.jpg").write_bytes(buf.tobytes())
-        index.append({"frame_index": idx, "t": round(t, 4), "faces_blurred": k})
-        if progress and total and n % 10 == 0:
-            progress(min(1.0, n / total))
-    (tmp / "index.json").write_text(json.dumps(index))
-    if out_dir.exists():
-        shutil.rmtree(out_dir)
-    os.replace(tmp, out_dir)
-    return {"frames": len(index), "faces_blurred": faces}
+    """Decode `video` and write its blurred playback frames and an index (atomically)."""
+    writer = PlaybackWriter(out_dir)
+    try:
+        for n, (idx, t, frame) in enumerate(iter_sampled_frames(video, sample_fps), start=1):
+            writer.add(idx, t, frame)
+            if progress and total and n % 10 == 0:
+                progress(min(1.0, n / total))
+    except BaseException:
+        writer.abort()
+        raise
+    return writer.commit()
