@@ -9,11 +9,19 @@ on a grid [heading, row, col]; one motion step is a circular heading blur follow
 The move is split into sub-steps of at most one cell (3x3 kernels), with blocked cells zeroed
 after each: mass can then only flow through free space, never tunnel through a shelf into the
 look-alike aisle next door (a single wide kernel would jump a 0.9 m gondola in one frame).
+
+Speed (docs/throughput.md): every tensor here is small (24 x ~50 x ~70 cells on the demo store),
+so one op costs tens of microseconds and OpenMP's fork/join across threads costs more than it
+saves; beside other busy processes the spinning threads thrashed (60x slower). `run` therefore
+uses one intra-op thread whatever the process' setting, and the forward pass keeps each frame's
+emission for the backward pass instead of computing it twice (within a memory budget).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import asdict, dataclass
 
 import numpy as np
@@ -23,6 +31,20 @@ import torch.nn.functional as F
 from worker.localize.geometry import StoreGrid
 
 _TINY = 1e-25
+# Emissions kept from the forward pass for the backward pass, at most this many floats a block
+# (64 Mi floats = 256 MB); past that the backward pass recomputes them.
+EMISSION_CACHE_FLOATS = 64 * 1024 * 1024
+
+
+@contextmanager
+def single_threaded() -> Iterator[None]:
+    """One intra-op torch thread inside the block (small tensors: threads cost, not help)."""
+    before = torch.get_num_threads()
+    torch.set_num_threads(1)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(before)
 
 
 @dataclass
@@ -239,7 +261,7 @@ class SequenceSmoother:
         )
         if n == 0:
             return out
-        with torch.inference_mode():
+        with torch.inference_mode(), single_threaded():
             prior = self._start_prior()
             # Blocks bound memory: each keeps its filtered state; the backward pass stays inside it.
             for s in range(0, n, self.p.block_frames):
@@ -265,11 +287,16 @@ class SequenceSmoother:
         self, obs: Observations, s: int, e: int, prior: torch.Tensor, out: SmoothedTrack
     ) -> torch.Tensor:
         alphas = []
+        keep = (e - s) * self.free.numel() * self.p.n_heading <= EMISSION_CACHE_FLOATS
+        emissions: list[torch.Tensor] = []
         a = prior
         for t in range(s, e):
             if t > s or s > 0:
                 a = self._step(a, obs, t)
-            a = a * self._emission(obs, t)
+            em = self._emission(obs, t)
+            if keep:
+                emissions.append(em)
+            a = a * em
             tot = a.sum()
             a = a / tot if tot > 0 else prior.clone()
             # Denormal floats make convolutions ~10x slower; such mass is meaningless anyway.
@@ -282,7 +309,8 @@ class SequenceSmoother:
             g = g / tot if tot > 0 else alphas[t - s]
             self._summarize(g, obs, t, out)
             if t > s:
-                b = self._step_adjoint(self._emission(obs, t) * b, obs, t)
+                em = emissions[t - s] if keep else self._emission(obs, t)
+                b = self._step_adjoint(em * b, obs, t)
                 b = b / torch.clamp(b.max(), min=1e-30)
                 b = torch.where(b < _TINY, 0.0, b)
         return alphas[-1]
