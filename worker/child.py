@@ -17,6 +17,9 @@ EXIT_OK, EXIT_FAILED, EXIT_RETRY = 0, 3, 4
 
 def main(argv: list[str]) -> int:
     job_json, worker_id, result_path = argv[1], argv[2], Path(argv[3])
+    from worker.threads import apply_thread_limits
+
+    apply_thread_limits()  # the count the runner chose for this slot (EGOCART_JOB_THREADS)
     from backend.core.settings import get_settings
     from backend.jobs.queue import ClaimedJob, JobQueue
     from worker.jobs.context import JobContext

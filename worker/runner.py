@@ -21,6 +21,7 @@ from pathlib import Path
 from backend.core.settings import Settings
 from backend.jobs.queue import Beat, ClaimedJob, JobQueue
 from worker.child import EXIT_FAILED, EXIT_OK, EXIT_RETRY
+from worker.threads import slot_threads, thread_env
 
 log = logging.getLogger("egocart.worker")
 REPO_ROOT = Path(__file__).resolve().parents[1]
@@ -109,10 +110,7 @@ class Worker:
                 worker_id,
                 str(result_path),
             ]
-            env = dict(os.environ)
-            env["PYTHONPATH"] = os.pathsep.join(
-                filter(None, [str(REPO_ROOT), env.get("PYTHONPATH", "")])
-            )
+            env = self.child_env()
             limit_mb = self.settings.job_memory_limit_mb
             proc = subprocess.Popen(
                 cmd,
@@ -123,6 +121,15 @@ class Worker:
             outcome = self._supervise(proc, job, worker_id)
             message = result_path.read_text() if result_path.exists() else ""
         self._record(job, worker_id, proc.returncode, outcome, message)
+
+    def child_env(self) -> dict[str, str]:
+        """The job child's environment: this repo importable, threads sized for one slot."""
+        env = dict(os.environ)
+        env["PYTHONPATH"] = os.pathsep.join(
+            filter(None, [str(REPO_ROOT), env.get("PYTHONPATH", "")])
+        )
+        env.update(thread_env(slot_threads(self.settings.worker_concurrency)))
+        return env
 
     def _supervise(self, proc: subprocess.Popen[bytes], job: ClaimedJob, worker_id: str) -> str:
         deadline = time.monotonic() + self.settings.job_timeout_seconds

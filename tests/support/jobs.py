@@ -72,3 +72,20 @@ def write_trajectory(ctx: JobContext) -> None:
         s.status = "written"
         s.trajectory_path = str(path.relative_to(ctx.settings.data_dir))
         s.frames = n
+
+
+def report_threads(ctx: JobContext) -> None:
+    """Write the thread pools this job child runs with (torch, OpenCV, OpenMP env) to a file."""
+    import json
+
+    import cv2
+    import torch
+
+    info = {
+        "torch": torch.get_num_threads(),
+        "cv2": cv2.getNumThreads(),
+        "omp": os.environ.get("OMP_NUM_THREADS"),
+        "wait_policy": os.environ.get("OMP_WAIT_POLICY"),
+    }
+    with open(ctx.job.payload["out"], "w") as fh:
+        json.dump(info, fh)
