@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from datetime import datetime
 
-from pydantic import BaseModel, ConfigDict
+from pydantic import BaseModel, ConfigDict, Field
 
 
 class JobOut(BaseModel):
@@ -24,3 +24,12 @@ class JobOut(BaseModel):
     created_at: datetime
     started_at: datetime | None
     finished_at: datetime | None
+    # what a person recognises the job by, and how long it will wait (filled by the routes)
+    file_name: str | None = Field(None, description="the uploaded file's name")
+    size_bytes: int | None = Field(None, description="the uploaded file's size")
+    store_name: str | None = None
+    queue_position: int | None = Field(None, description="1 = next to run; only for queued jobs")
+    estimate_s: float | None = Field(
+        None,
+        description="seconds until done, from the median run time of recent jobs of this kind",
+    )

@@ -9,7 +9,7 @@ from sqlalchemy import select
 
 from backend.api.deps import DbSession, SettingsDep
 from backend.api.security import owner_scope
-from backend.jobs.schemas import JobOut
+from backend.jobs.endpoints import job_views
 from backend.videos import service
 from backend.videos.models import Video
 from backend.videos.schemas import UploadOut, VideoOut
@@ -87,13 +87,25 @@ async def upload_video(
     except UploadError as exc:
         discard(upload)
         raise HTTPException(exc.status, str(exc)) from exc
+    note = None
     if not accepted.created:
         response.status_code = 200
+        v = accepted.video
+        when = v.uploaded_at.strftime("%Y-%m-%d %H:%M UTC")
+        note = f"This file ({v.original_name}) was already uploaded on {when}"
+        if v.store_id != store_id:
+            note += (
+                f" for store {v.store_id!r}: one recording belongs to one store, so it stays"
+                f" with {v.store_id!r} and nothing was added to {store_id!r}."
+            )
+        else:
+            note += ": its session is shown instead of processing it twice."
     return UploadOut(
         video=VideoOut.model_validate(accepted.video),
-        job=JobOut.model_validate(accepted.job) if accepted.job else None,
+        job=job_views(db, [accepted.job], settings)[0] if accepted.job else None,
         session_id=accepted.session.id if accepted.session else None,
         created=accepted.created,
+        note=note,
     )
 
 

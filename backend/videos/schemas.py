@@ -4,7 +4,7 @@ from __future__ import annotations
 
 from datetime import datetime
 
-from pydantic import BaseModel, ConfigDict
+from pydantic import BaseModel, ConfigDict, Field
 
 from backend.jobs.schemas import JobOut
 
@@ -32,3 +32,6 @@ class UploadOut(BaseModel):
     job: JobOut | None
     session_id: str | None
     created: bool
+    note: str | None = Field(
+        None, description="why nothing new was queued (the same file was uploaded before)"
+    )

@@ -1,7 +1,7 @@
 import { useEffect } from "preact/hooks";
-import { can, logout, refreshAuth, useAuth } from "./auth";
+import { can, logout, refreshAuth, rolesFor, useAuth, type Auth, type Permission } from "./auth";
 import { match, navigate, useLocation } from "./router";
-import { Link, Loading } from "./components/ui";
+import { Forbidden, Link, Loading } from "./components/ui";
 import { DashboardPage } from "./pages/Dashboard";
 import { LoginPage } from "./pages/Login";
 import { SessionPage } from "./pages/SessionPage";
@@ -74,20 +74,25 @@ export function App() {
         </div>
       </header>
       <main id="main" tabIndex={-1}>
-        <Route path={loc.path} />
+        <Route path={loc.path} auth={auth} />
       </main>
     </>
   );
 }
 
-function Route({ path }: { path: string }) {
+function Route({ path, auth }: { path: string; auth: Auth }) {
   let m: Record<string, string> | null;
-  if (path === "/dashboard") return <DashboardPage />;
-  if (path === "/sessions") return <SessionsPage />;
-  if ((m = match("/sessions/:id", path))) return <SessionPage id={m.id} key={m.id} />;
-  if (path === "/upload") return <UploadPage />;
-  if (path === "/stores") return <StoresPage />;
-  if ((m = match("/stores/:id/setup", path))) return <StoreSetupPage id={m.id} />;
+  // a page the role may not open: one sentence, never the page's own failing requests
+  const need = (p: Permission, page: preact.JSX.Element, what: string) =>
+    can(auth, p) ? page : <Forbidden roles={rolesFor(p)} what={what} />;
+  if (path === "/dashboard") return need("view", <DashboardPage />, "The store dashboard");
+  if (path === "/sessions") return need("sessions", <SessionsPage />, "The session list");
+  if ((m = match("/sessions/:id", path))) return need("sessions", <SessionPage id={m.id} key={m.id} />, "A session");
+  if (path === "/upload") return need("upload", <UploadPage />, "Uploading videos");
+  if (path === "/stores") {
+    return can(auth, "view") || can(auth, "setup") ? <StoresPage /> : <Forbidden roles={rolesFor("view")} what="The store list" />;
+  }
+  if ((m = match("/stores/:id/setup", path))) return need("setup", <StoreSetupPage id={m.id} />, "Store setup");
   return (
     <div class="page">
       <h1>Page not found</h1>

@@ -2,6 +2,7 @@
 // server runs without accounts: everything is shown and no login is asked for.
 import { useEffect, useState } from "preact/hooks";
 import { calls, type Role, type User } from "./api/calls";
+import { csrfToken } from "./api/client";
 
 export type Auth =
   | { state: "loading" }
@@ -18,6 +19,12 @@ function set(a: Auth) {
 }
 
 export async function refreshAuth(): Promise<void> {
+  // Signed-in browsers carry the CSRF cookie set at login: without it nobody is signed in,
+  // so the login page shows at once, without a 401 from /api/auth/me in the console.
+  if (!csrfToken()) {
+    set({ state: "anonymous" });
+    return;
+  }
   const r = await calls.me();
   if (r.state === "missing") set({ state: "disabled" });
   else if (r.state === "ok") set({ state: "user", user: r.data });
@@ -67,6 +74,12 @@ const CAN: Record<Permission, Role[]> = {
 };
 
 export type Permission = "view" | "sessions" | "export" | "upload" | "setup";
+
+/** The roles that may do something (for "You need the … role" pages). */
+export function rolesFor(what: Permission): Role[] {
+  const others = CAN[what].filter((r) => r !== "admin");
+  return others.length ? others : ["admin"];
+}
 
 export function can(a: Auth, what: Permission): boolean {
   if (a.state === "disabled") return true;

@@ -4,6 +4,8 @@ import type { AnalyticsFilters } from "./api/client";
 
 export type Source = "localized" | "simulated" | "ground_truth";
 export const SOURCES: Source[] = ["localized", "simulated", "ground_truth"];
+/** Real data by default: simulated and ground-truth sessions are opt-in (the page says so). */
+export const DEFAULT_SOURCES: Source[] = ["localized"];
 export const WEEKDAYS = ["Mon", "Tue", "Wed", "Thu", "Fri", "Sat", "Sun"];
 
 export interface Filters {
@@ -33,8 +35,18 @@ export function readFilters(q: URLSearchParams, fallbackStore: string): Filters 
     hour_from: hours ? Math.min(23, Number(hours[1])) : null,
     hour_to: hours ? Math.min(23, Number(hours[2])) : null,
     weekdays: ints(q.get("weekdays"), 1, 7),
-    sources: (q.get("sources") ?? "").split(",").filter((s): s is Source => (SOURCES as string[]).includes(s)),
+    sources: readSources(q.get("sources")),
   };
+}
+
+function readSources(raw: string | null): Source[] {
+  const got = (raw ?? "").split(",").filter((s): s is Source => (SOURCES as string[]).includes(s));
+  return got.length ? SOURCES.filter((s) => got.includes(s)) : [...DEFAULT_SOURCES];
+}
+
+/** The sources other than real (localized) ones that a selection includes. */
+export function invented(f: Filters): Source[] {
+  return f.sources.filter((s) => s !== "localized");
 }
 
 /** Write filters into a query string, keeping the other (panel) parameters. */
@@ -46,7 +58,8 @@ export function writeFilters(f: Filters, base: URLSearchParams): URLSearchParams
   set("date_to", f.date_to);
   set("hours", f.hour_from != null && f.hour_to != null ? `${f.hour_from}-${f.hour_to}` : null);
   set("weekdays", f.weekdays.length ? f.weekdays.join(",") : null);
-  set("sources", f.sources.length ? f.sources.join(",") : null);
+  const isDefault = f.sources.length === DEFAULT_SOURCES.length && DEFAULT_SOURCES.every((s) => f.sources.includes(s));
+  set("sources", f.sources.length && !isDefault ? f.sources.join(",") : null);
   return q;
 }
 
@@ -69,7 +82,7 @@ export function apiFilters(f: Filters): AnalyticsFilters {
     date_to: f.date_to ?? undefined,
     hours: hourList(f),
     weekdays: f.weekdays.length ? f.weekdays : undefined,
-    sources: f.sources.length ? f.sources : undefined,
+    sources: f.sources.length ? f.sources : DEFAULT_SOURCES,
     // Days and hours are UTC in the dashboard (its labels say so).
     tz: "UTC",
   };

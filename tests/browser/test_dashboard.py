@@ -13,6 +13,10 @@ from tests.browser.conftest import TABLET, screenshot
 
 pytestmark = pytest.mark.browser
 
+# these stories read the stack's simulated sessions: opted in, as the dashboard asks
+SIM = "sources=localized,simulated"
+API_SIM = "sources=localized&sources=simulated"
+
 
 def _settled(page: Page) -> Locator:
     heat = page.get_by_test_id("heatmap")
@@ -31,7 +35,7 @@ def _heat_state(page: Page) -> tuple[int, str, str]:
 
 
 def test_heatmap_changes_with_filters_kept_in_the_url(page: Page) -> None:
-    page.goto("/dashboard?store_id=demo")
+    page.goto(f"/dashboard?store_id=demo&{SIM}")
     expect(page.get_by_test_id("heatmap-layer")).to_be_visible(timeout=30_000)
     expect(page.get_by_test_id("dwell-chart")).to_have_attribute("data-ready", "1", timeout=60_000)
     expect(page.get_by_test_id("transitions-chart")).to_have_attribute("data-ready", "1")
@@ -66,7 +70,7 @@ def test_heatmap_changes_with_filters_kept_in_the_url(page: Page) -> None:
 
 
 def test_dwell_csv_export_downloads_the_filtered_rows(page: Page) -> None:
-    page.goto("/dashboard?store_id=demo&weekdays=6,7")
+    page.goto(f"/dashboard?store_id=demo&weekdays=6,7&{SIM}")
     expect(page.get_by_test_id("dwell-chart")).to_have_attribute("data-ready", "1", timeout=60_000)
     with page.expect_download() as info:
         page.get_by_test_id("export-dwell-csv").first.click()
@@ -78,8 +82,10 @@ def test_dwell_csv_export_downloads_the_filtered_rows(page: Page) -> None:
     assert len(rows) == len(store["zones"]), "one row per zone"
     assert {r["zone_name"] for r in rows} == {z["name"] for z in store["zones"]}
     # the download carries the dashboard's filters: the weekend only, as the API reports it
-    weekend = page.request.get("/api/analytics/dwell?store_id=demo&weekdays=6&weekdays=7").json()
-    everything = page.request.get("/api/analytics/dwell?store_id=demo").json()
+    weekend = page.request.get(
+        f"/api/analytics/dwell?store_id=demo&weekdays=6&weekdays=7&{API_SIM}"
+    ).json()
+    everything = page.request.get(f"/api/analytics/dwell?store_id=demo&{API_SIM}").json()
     exported = sum(float(r["total_s"]) for r in rows)
     assert exported == pytest.approx(weekend["total_s"], rel=1e-6)
     assert exported < everything["total_s"]
@@ -92,11 +98,11 @@ def _visits_csv(page: Page) -> list[dict[str, str]]:
 
 
 def test_visits_export_follows_the_pass_through_threshold(page: Page) -> None:
-    page.goto("/dashboard?store_id=demo&hours=12-15")
+    page.goto(f"/dashboard?store_id=demo&hours=12-15&{SIM}")
     expect(page.get_by_test_id("dwell-chart")).to_have_attribute("data-ready", "1", timeout=60_000)
     hours = "&".join(f"hours={h}" for h in range(12, 16))
     rows = _visits_csv(page)
-    dwell = page.request.get(f"/api/analytics/dwell?store_id=demo&{hours}").json()
+    dwell = page.request.get(f"/api/analytics/dwell?store_id=demo&{hours}&{API_SIM}").json()
     assert dwell["min_visit_s"] == 5
     assert len(rows) == sum(z["visits"] for z in dwell["zones"])
     assert len({r["session_id"] for r in rows}) == dwell["sessions"]
@@ -105,6 +111,8 @@ def test_visits_export_follows_the_pass_through_threshold(page: Page) -> None:
     # counting every stay, however short, gives more visits, in the table and the file alike
     page.get_by_label("Count a visit after").select_option("0")
     expect(page).to_have_url(re.compile(r"min_visit_s=0"))
-    every = page.request.get(f"/api/analytics/dwell?store_id=demo&{hours}&min_visit_s=0").json()
+    every = page.request.get(
+        f"/api/analytics/dwell?store_id=demo&{hours}&min_visit_s=0&{API_SIM}"
+    ).json()
     rows_all = _visits_csv(page)
     assert len(rows_all) == sum(z["visits"] for z in every["zones"]) > len(rows)

@@ -1,9 +1,13 @@
 import type { ExportDataset } from "../api/client";
+import { toCsv, type CsvValue } from "../csv";
 import { toQueryString } from "../filters";
 
 /** CSV and Parquet downloads of one analytics dataset with the current filters. */
-export function ExportLinks(props: { dataset: ExportDataset; query: Record<string, unknown>; label?: string }) {
-  const qs = toQueryString(props.query);
+/** The generic datasets and the views that have their own export route. */
+export type Exportable = ExportDataset | "occupancy" | "stops" | "compare";
+
+export function ExportLinks(props: { dataset: Exportable; query: object; label?: string }) {
+  const qs = toQueryString(props.query as Record<string, unknown>);
   const href = (fmt: "csv" | "parquet") => `/api/analytics/export/${props.dataset}.${fmt}?${qs}`;
   const what = props.label ?? props.dataset;
   return (
@@ -19,13 +23,10 @@ export function ExportLinks(props: { dataset: ExportDataset; query: Record<strin
 }
 
 /** A CSV built in the browser from data already on screen (for views without a server export). */
-export function ClientCsv(props: { rows: (string | number | null)[][]; header: string[]; filename: string; label: string }) {
+export function ClientCsv(props: { rows: CsvValue[][]; header: string[]; filename: string; label: string }) {
   function download() {
-    const esc = (v: string | number | null) => {
-      const s = v == null ? "" : String(v);
-      return /[",\n]/.test(s) ? `"${s.replace(/"/g, '""')}"` : s;
-    };
-    const text = [props.header, ...props.rows].map((r) => r.map(esc).join(",")).join("\n") + "\n";
+    // the same formula guard as every server export (csv.ts)
+    const text = toCsv(props.header, props.rows);
     const url = URL.createObjectURL(new Blob([text], { type: "text/csv" }));
     const a = document.createElement("a");
     a.href = url;

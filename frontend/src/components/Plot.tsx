@@ -70,7 +70,12 @@ export function Plot(props: {
           responsive: true,
           displaylogo: false,
           modeBarButtonsToRemove: ["lasso2d", "select2d"],
-        }).then(() => alive && setReady(true));
+        }).then(() => {
+          // the toolbar's ~8 buttons stay usable by mouse but out of the Tab order: a keyboard
+          // user tabs from chart to chart, not through every zoom button
+          ref.current?.querySelectorAll("a, button, [tabindex]").forEach((el) => el.setAttribute("tabindex", "-1"));
+          if (alive) setReady(true);
+        });
       })
       .catch((e) => alive && setError(`The chart could not be drawn: ${e}`));
     return () => {

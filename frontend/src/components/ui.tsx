@@ -80,3 +80,26 @@ export function fmtPct(x: number | null | undefined): string {
   if (x == null || !isFinite(x)) return "—";
   return `${(x * 100).toFixed(1)} %`;
 }
+
+/** The one page a signed-in user sees at a URL their role may not open. */
+export function Forbidden({ roles, what }: { roles: string[]; what?: string }) {
+  const names = roles.length > 1 ? `${roles.slice(0, -1).join(", ")} or ${roles[roles.length - 1]}` : roles[0];
+  return (
+    <div class="page" data-testid="forbidden">
+      <h1>You need the {names} role to see this page</h1>
+      <p class="muted">
+        {what ? `${what} is` : "This page is"} not part of what your account may do. Ask an administrator if you need it, or{" "}
+        <Link href="/">go to your start page</Link>.
+      </p>
+    </div>
+  );
+}
+
+/** A labelled note above a page, e.g. when simulated data is part of what it shows. */
+export function Banner({ children, testId }: { children: ComponentChildren; testId?: string }) {
+  return (
+    <div class="banner" role="note" data-testid={testId}>
+      {children}
+    </div>
+  );
+}

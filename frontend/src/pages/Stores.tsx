@@ -1,4 +1,4 @@
-import { useState } from "preact/hooks";
+import { useEffect, useMemo, useState } from "preact/hooks";
 import type { Store, Zone } from "../api/client";
 import { calls } from "../api/calls";
 import { can, useAuth } from "../auth";
@@ -50,6 +50,15 @@ export function StoresPage() {
   );
 }
 
+/** The store id rule, as the API checks it (backend/stores/schemas.py StoreCreate.slug). */
+export const SLUG_PATTERN = "[a-z0-9][a-z0-9_\\-]{0,62}";
+const SLUG_HELP = "1–63 lowercase letters, digits, “-” or “_”, starting with a letter or digit (e.g. main-street).";
+
+function friendly(message: string): string {
+  // the API's validation of the id names its regular expression: say the rule in words
+  return /slug/.test(message) ? `The short id is not valid: ${SLUG_HELP}` : message;
+}
+
 function CreateStore() {
   const [open, setOpen] = useState(false);
   const [slug, setSlug] = useState("");
@@ -65,7 +74,7 @@ function CreateStore() {
       reloadStores();
       navigate(`/stores/${encodeURIComponent(r.data.id)}/setup`);
     } else if (r.state === "missing") setMsg({ error: true, text: "This server cannot create stores yet (POST /api/stores is missing)." });
-    else if (r.state === "error") setMsg({ error: true, text: r.message });
+    else if (r.state === "error") setMsg({ error: true, text: friendly(r.message) });
   }
   if (!open)
     return (
@@ -80,7 +89,24 @@ function CreateStore() {
       <form class="form-row" onSubmit={submit}>
         <label>
           Short id
-          <input value={slug} pattern="[a-z0-9][a-z0-9-]{0,62}" required onInput={(e) => setSlug(e.currentTarget.value)} placeholder="main-street" />
+          <input
+            value={slug}
+            // valid with the `v` flag browsers compile `pattern` with: the hyphen is escaped
+            pattern={SLUG_PATTERN}
+            required
+            maxLength={63}
+            aria-describedby="slug-help"
+            onInput={(e) => {
+              e.currentTarget.setCustomValidity("");
+              setSlug(e.currentTarget.value);
+            }}
+            onInvalid={(e) => e.currentTarget.setCustomValidity(SLUG_HELP)}
+            placeholder="main-street"
+            data-testid="store-slug"
+          />
+          <span id="slug-help" class="muted small">
+            {SLUG_HELP}
+          </span>
         </label>
         <label>
           Name
@@ -101,15 +127,17 @@ function CreateStore() {
           Cancel
         </button>
       </form>
-      {msg && <p class={msg.error ? "error-text" : "note"}>{msg.text}</p>}
+      {msg && (
+        <p class={msg.error ? "error-text" : "note"} data-testid="create-message">
+          {msg.text}
+        </p>
+      )}
     </Panel>
   );
 }
 
 export function StoreSetupPage({ id }: { id: string }) {
   const stores = useStores();
-  const auth = useAuth();
-  if (!can(auth, "setup")) return <ErrorBox message="Only administrators can set up stores." />;
   if (stores.state === "loading") return <Loading what="the store" />;
   if (stores.state === "error") return <ErrorBox message={stores.message} />;
   const store = stores.state === "ok" ? stores.data.find((s) => s.id === id) : undefined;
@@ -117,9 +145,32 @@ export function StoreSetupPage({ id }: { id: string }) {
   return <Setup store={store} />;
 }
 
+/** The zone a store gets when created without zones: the whole floor, until zones are drawn. */
+function isDefaultZone(z: Zone, s: Store): boolean {
+  if (z.name !== "Whole store" || z.polygon.length !== 4) return false;
+  const xs = z.polygon.map((p) => p[0]), ys = z.polygon.map((p) => p[1]);
+  return Math.min(...xs) === 0 && Math.min(...ys) === 0 && Math.max(...xs) === s.width_m && Math.max(...ys) === s.height_m;
+}
+
+/** "0,0 5,0 5,8 0,8" or "(0, 0) (5, 0) …" → corners in metres, or a sentence saying what is wrong. */
+export function parseCorners(text: string, s: Store): [number, number][] | string {
+  const nums = (text.match(/-?\d+(?:\.\d+)?/g) ?? []).map(Number);
+  if (nums.length % 2) return "Give the corners as pairs x, y (an odd number of values was typed).";
+  const pts: [number, number][] = [];
+  for (let i = 0; i < nums.length; i += 2) pts.push([nums[i], nums[i + 1]]);
+  if (pts.length < 3) return "A zone needs at least 3 corners.";
+  const out = pts.find(([x, y]) => x < 0 || y < 0 || x > s.width_m || y > s.height_m);
+  if (out) return `(${out[0]}, ${out[1]}) is outside the ${s.width_m} × ${s.height_m} m plan.`;
+  return pts;
+}
+
 function Setup(props: { store: Store }) {
   const [store, setStore] = useState<Store>(props.store);
-  const [zones, setZones] = useState<Zone[]>(props.store.zones);
+  // the hidden default zone is shown for what it is, and dropped once zones are drawn
+  const [zones, setZones] = useState<Zone[]>(props.store.zones.filter((z) => !isDefaultZone(z, props.store)));
+  const hasDefault = store.zones.some((z) => isDefaultZone(z, store));
+  const [typed, setTyped] = useState("");
+  const [typedError, setTypedError] = useState<string | null>(null);
   const [draft, setDraft] = useState<[number, number][]>([]);
   const [zname, setZname] = useState("");
   const [dept, setDept] = useState("");
@@ -128,11 +179,16 @@ function Setup(props: { store: Store }) {
   const [h, setH] = useState(String(store.height_m));
   const [file, setFile] = useState<File | null>(null);
   const [bust, setBust] = useState(0);
+  // the chosen image shows on the plan at once (before and after saving), from the browser's copy
+  const local = useMemo(() => (file ? URL.createObjectURL(file) : null), [file]);
+  useEffect(() => () => void (local && URL.revokeObjectURL(local)), [local]);
   // the image URL stays the same after an upload: a query string defeats the browser cache
   const preview: Store = {
     ...store,
-    zones,
-    floorplan_url: store.floorplan_url && bust ? `${store.floorplan_url}?v=${bust}` : store.floorplan_url,
+    width_m: Number(w) > 0 ? Number(w) : store.width_m,
+    height_m: Number(h) > 0 ? Number(h) : store.height_m,
+    zones: [...zones, ...(zones.length ? [] : store.zones.filter((z) => isDefaultZone(z, store)))],
+    floorplan_url: local ?? (store.floorplan_url && bust ? `${store.floorplan_url}?v=${bust}` : store.floorplan_url),
   };
 
   const report = (r: { state: string; message?: string }, ok: string) =>
@@ -156,12 +212,24 @@ function Setup(props: { store: Store }) {
     }
   }
   async function saveZones() {
+    if (!zones.length) {
+      setMsg({ error: true, text: "Draw or type at least one zone first: a store needs one." });
+      return;
+    }
     const r = await calls.putZones(store.id, zones);
     report(r, `${zones.length} ${zones.length === 1 ? "zone" : "zones"} saved.`);
     if (r.state === "ok") {
       setStore(r.data);
       setZones(r.data.zones);
       reloadStores();
+    }
+  }
+  function useTyped() {
+    const got = parseCorners(typed, preview);
+    if (typeof got === "string") setTypedError(got);
+    else {
+      setTypedError(null);
+      setDraft(got);
     }
   }
   function addZone() {
@@ -224,6 +292,25 @@ function Setup(props: { store: Store }) {
               Clear points
             </button>
           </div>
+          <div class="form-row">
+            <label>
+              Or type the corners (x, y in metres)
+              <input
+                value={typed}
+                placeholder="0,0 5,0 5,8 0,8"
+                onInput={(e) => setTyped(e.currentTarget.value)}
+                onKeyDown={(e) => e.key === "Enter" && (e.preventDefault(), useTyped())}
+                aria-invalid={typedError ? "true" : undefined}
+                aria-describedby="typed-help"
+              />
+            </label>
+            <button type="button" onClick={useTyped} disabled={!typed.trim()}>
+              Use these corners
+            </button>
+          </div>
+          <p id="typed-help" class={typedError ? "error-text small" : "muted small"} role={typedError ? "alert" : undefined}>
+            {typedError ?? "Pairs of numbers, one pair per corner, in order around the zone."}
+          </p>
         </Panel>
         <div>
           <Panel title="Floor plan and scale">
@@ -252,6 +339,13 @@ function Setup(props: { store: Store }) {
               Import zones (JSON list or store.json)
               <input type="file" accept="application/json,.json" onChange={(e) => e.currentTarget.files?.[0] && importZones(e.currentTarget.files[0])} />
             </label>
+            {hasDefault && (
+              <p class="muted small" data-testid="default-zone-note">
+                {zones.length
+                  ? "The default “Whole store” zone is replaced by the zones below when you save them."
+                  : "Until you save drawn zones, the whole floor counts as one zone, “Whole store”."}
+              </p>
+            )}
             <ul class="zone-list">
               {zones.map((z) => (
                 <li key={z.zone_index}>

@@ -17,6 +17,8 @@ interface Item {
   job: Job | null;
   sessionId: string | null;
   duplicate: boolean;
+  /** why nothing new was queued (the server's words), kept while the old job is followed */
+  explain?: string | null;
 }
 
 const STORE_KEY = "egocart.upload.store";
@@ -33,8 +35,20 @@ const STAGE_WORDS: Record<string, string> = {
   done: "Finishing",
 };
 
+function wait(s: number): string {
+  if (s < 60) return `about ${Math.max(5, Math.round(s / 5) * 5)} s`;
+  return `about ${Math.round(s / 60)} min`;
+}
+
 function stageText(job: Job): string {
-  if (job.state === "queued") return STAGE_WORDS.queued;
+  if (job.state === "queued") {
+    const where = job.queue_position == null ? "" : job.queue_position === 1 ? " · next in line" : ` · number ${job.queue_position} in line`;
+    const eta = job.estimate_s != null ? ` · done in ${wait(job.estimate_s)} (from recent jobs)` : "";
+    return STAGE_WORDS.queued + where + eta;
+  }
+  if (job.state === "running" && job.estimate_s != null) {
+    return `${job.stage ? (STAGE_WORDS[job.stage] ?? job.stage.replace(/_/g, " ")) : "Processing"} · ${wait(job.estimate_s)} left`;
+  }
   if (!job.stage) return job.state === "running" ? "Processing" : job.state;
   return STAGE_WORDS[job.stage] ?? job.stage.replace(/_/g, " ");
 }
@@ -112,6 +126,7 @@ export function UploadPage() {
         loaded: item.file.size,
         total: item.file.size,
         duplicate: dup,
+        explain: out.note ?? null,
         sessionId: out.session_id,
         job: out.job,
       });
@@ -243,6 +258,11 @@ function UploadRow({ item, canView }: { item: Item; canView: boolean }) {
         <span class="muted">{mb(item.file.size)}</span>
         {item.duplicate && <span class="badge">already uploaded</span>}
       </div>
+      {item.explain && (
+        <p class="note" data-testid="upload-explain">
+          {item.explain}
+        </p>
+      )}
       <div class="bars">
         <label class="bar-label">
           Upload {upPct} %
@@ -309,7 +329,9 @@ function RecentJobs({ storeId }: { storeId: string }) {
           <table>
             <thead>
               <tr>
-                <th scope="col">Job</th>
+                <th scope="col">File</th>
+                <th scope="col">Store</th>
+                <th scope="col" class="num">Size</th>
                 <th scope="col">State</th>
                 <th scope="col">Stage</th>
                 <th scope="col">Progress</th>
@@ -320,7 +342,9 @@ function RecentJobs({ storeId }: { storeId: string }) {
             <tbody>
               {jobs.map((j) => (
                 <tr key={j.id}>
-                  <td>#{j.id}</td>
+                  <td title={`job #${j.id}`}>{j.file_name ?? `job #${j.id}`}</td>
+                  <td>{j.store_name ?? j.store_id ?? "—"}</td>
+                  <td class="num">{j.size_bytes != null ? mb(j.size_bytes) : "—"}</td>
                   <td>
                     <StatusBadge status={j.state} />
                   </td>
