@@ -20,6 +20,7 @@ from backend.analytics.exports import (
     compare_batches,
     csv_stream,
     dataset_batches,
+    estimate_csv,
     occupancy_batches,
     parquet_stream,
     stops_batches,
@@ -36,6 +37,7 @@ from backend.analytics.occupancy import occupancy
 from backend.analytics.schemas import (
     CompareResult,
     DwellResult,
+    ExportEstimate,
     HeatmapGrid,
     OccupancyResult,
     StopsResult,
@@ -251,6 +253,19 @@ def _export(
     return StreamingResponse(
         parquet_stream(batches), media_type="application/vnd.apache.parquet", headers=headers
     )
+
+
+@router.get("/export/{dataset}/estimate", response_model=ExportEstimate)
+def get_export_estimate(
+    f: Filters,
+    geo: Geometry,
+    analytics: Analytics,
+    dataset: Annotated[Literal["trajectories", "visits"], Path()],
+    min_visit_s: MinVisit = DEFAULT_MIN_VISIT_S,
+) -> ExportEstimate:
+    """Rows and CSV size of the large exports with these filters (shown before downloading)."""
+    rows, size = estimate_csv(analytics, dataset, f, geo, min_visit_s=min_visit_s)
+    return ExportEstimate(dataset=dataset, rows=rows, csv_bytes=size)
 
 
 # The views' own exports come before the generic route, which would take their names.

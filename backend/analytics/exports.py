@@ -292,6 +292,42 @@ def compare_batches(
     yield pa.RecordBatch.from_pylist(rows, schema=COMPARE_SCHEMA)
 
 
+ESTIMATE_SAMPLE_ROWS = 2000
+
+
+def estimate_csv(
+    db: AnalyticsDB,
+    dataset: Literal["trajectories", "visits"],
+    filters: AnalyticsFilters,
+    geometry: StoreGeometry,
+    *,
+    min_visit_s: float = DEFAULT_MIN_VISIT_S,
+) -> tuple[int, int]:
+    """(rows, bytes) of a large export as CSV: the rows counted, the bytes measured on a sample
+    of the real rows written exactly as the download writes them, then scaled."""
+    if dataset == "trajectories":
+        where, params = filters.where("timezone('UTC', ts)")
+        sql = f"SELECT count(*) FROM points {where}"
+    else:
+        cte, params = visits_cte(filters, min_visit_s)
+        sql = cte + " SELECT count(*) FROM v"
+    with db.cursor() as cur:
+        row = cur.execute(sql, params).fetchone()
+    rows = int(row[0]) if row else 0
+    if not rows:
+        return 0, 0
+    sample = dataset_batches(
+        db, dataset, filters, geometry, min_visit_s=min_visit_s, batch_rows=ESTIMATE_SAMPLE_ROWS
+    )
+    first = next(iter(sample), None)
+    if first is None or not first.num_rows:
+        return rows, 0
+    body = b"".join(csv_stream(iter([first])))
+    header = body.index(b"\r\n") + 2
+    per_row = (len(body) - header) / first.num_rows
+    return rows, int(header + per_row * rows)
+
+
 def escape_cell(value: Any) -> str:
     """One CSV cell: ISO timestamps, text that a spreadsheet would run as a formula quoted.
 

@@ -182,3 +182,11 @@ class CompareResult(BaseModel):
     a: PeriodSummary
     b: PeriodSummary
     zones: list[CompareRow]
+
+
+class ExportEstimate(BaseModel):
+    """How big a download will be, before it starts."""
+
+    dataset: str
+    rows: int
+    csv_bytes: int = Field(description="measured on a sample of the rows, scaled to all of them")

@@ -250,3 +250,14 @@ def test_the_real_app_finds_the_store_in_the_metadata_db(settings, tmp_path: Pat
         assert r.status_code == 200, r.text
         assert {z["zone_id"]: z["visits"] for z in r.json()["zones"] if z["visits"]} == {3: 1, 7: 1}
         assert c.get("/api/analytics/dwell", params={"store_id": "gone"}).status_code == 404
+
+
+def test_large_exports_are_sized_before_they_start(client: TestClient) -> None:
+    est = client.get("/api/analytics/export/trajectories/estimate", params=Q).json()
+    full = client.get("/api/analytics/export/trajectories.csv", params=Q)
+    assert est["rows"] == len(full.text.splitlines()) - 1
+    assert est["csv_bytes"] == pytest.approx(len(full.content), rel=0.05)
+    visits = client.get("/api/analytics/export/visits/estimate", params=Q).json()
+    assert visits["rows"] == 4
+    none = client.get("/api/analytics/export/visits/estimate", params={**Q, "hours": 3}).json()
+    assert (none["rows"], none["csv_bytes"]) == (0, 0)

@@ -193,6 +193,11 @@ def test_the_heatmap_lies_on_walkable_floor_and_answers_a_hover(page: Page) -> N
     expect(page.get_by_test_id("heat-legend")).to_contain_text("of dwell time")
     _doc_shot(page, "dashboard-zones", "#heatmap-panel")
 
+    # large exports say their size before they start
+    expect(page.get_by_test_id("export-about-trajectories")).to_contain_text(
+        re.compile(r"[\d,]+ rows, about [\d.]+ (kB|MB)")
+    )
+
     # charts keep their toolbars out of the Tab order
     expect(page.get_by_test_id("dwell-chart")).to_have_attribute("data-ready", "1", timeout=60_000)
     focusable = page.evaluate(

@@ -29,6 +29,15 @@ def _plan(tmp_path: Path) -> Path:
 def test_create_a_store_upload_its_plan_and_draw_a_zone(page: Page, tmp_path: Path) -> None:
     page.goto("/stores")
     page.get_by_role("button", name="New store…").click()
+    slug = page.get_by_test_id("store-slug")
+    # the pattern compiles in the browser (with the `v` flag) and is explained in words
+    assert page.evaluate(
+        "p => { try { new RegExp(`^(?:${p})$`, 'v'); return true } catch { return false } }",
+        slug.get_attribute("pattern"),
+    )
+    slug.fill("Corner Shop!")
+    assert not slug.evaluate("el => el.checkValidity()")
+    assert "lowercase letters" in slug.evaluate("el => el.validationMessage")
     page.get_by_label("Short id").fill("corner-shop")
     page.get_by_label("Name").fill("Corner shop")
     page.get_by_label("Width (m)").fill("20")
@@ -39,13 +48,27 @@ def test_create_a_store_upload_its_plan_and_draw_a_zone(page: Page, tmp_path: Pa
     page.get_by_label("Image (PNG or JPEG, spanning the whole store)").set_input_files(
         str(_plan(tmp_path))
     )
+    plan = page.get_by_test_id("setup-floorplan")
+    # the chosen image is on the drawing canvas at once, and stays after saving
+    expect(plan.locator("image.plan-image")).to_have_count(1)
     page.get_by_role("button", name="Save floor plan").click()
     expect(page.get_by_test_id("setup-message")).to_contain_text("Floor plan saved")
+    expect(plan.locator("image.plan-image")).to_have_count(1)
 
-    # a new store starts with one zone over the whole floor; replace it with a drawn one
-    page.get_by_role("button", name="Remove zone Whole store").click()
+    # the default zone over the whole floor is said for what it is, and replaced by drawn zones
+    expect(page.get_by_test_id("default-zone-note")).to_contain_text("Whole store")
+    expect(page.get_by_role("button", name="Remove zone Whole store")).to_have_count(0)
+    # a zone typed as coordinates (keyboard only), with a bad corner explained first
+    typed = page.get_by_label("Or type the corners (x, y in metres)")
+    typed.fill("11,1 19,1 19,4 25,4")
+    typed.press("Enter")
+    expect(page.get_by_role("alert")).to_contain_text("outside the 20 × 10 m plan")
+    typed.fill("11,1 19,1 19,4 11,4")
+    typed.press("Enter")
+    page.get_by_label("Zone name").fill("Checkout")
+    page.get_by_label("Department").fill("checkout")
+    page.get_by_role("button", name="Add zone (4 points)").click()
     # draw a zone over the plan's top-left quarter: screen y grows down, store y grows up
-    plan = page.get_by_test_id("setup-floorplan")
     box = plan.bounding_box()
     assert box is not None
     for fx, fy in ((0.05, 0.05), (0.5, 0.05), (0.5, 0.5), (0.05, 0.5)):
@@ -54,12 +77,14 @@ def test_create_a_store_upload_its_plan_and_draw_a_zone(page: Page, tmp_path: Pa
     page.get_by_label("Department").fill("bakery")
     page.get_by_role("button", name="Add zone (4 points)").click()
     page.get_by_role("button", name="Save zones").click()
-    expect(page.get_by_test_id("setup-message")).to_contain_text("1 zone saved")
+    expect(page.get_by_test_id("setup-message")).to_contain_text("2 zones saved")
     screenshot(page, "store-setup")
 
     store = page.request.get("/api/stores/corner-shop").json()
     assert store["floorplan_url"]
-    (zone,) = store["zones"]
+    typed_zone, zone = store["zones"]
+    assert [p[0] for p in typed_zone["polygon"]] == [11, 19, 19, 11]
+    assert "Whole store" not in {z["name"] for z in store["zones"]}
     assert zone["name"] == "Bakery corner" and zone["department"] == "bakery"
     xs = [p[0] for p in zone["polygon"]]
     ys = [p[1] for p in zone["polygon"]]
@@ -73,7 +98,7 @@ def test_a_new_store_without_sessions_shows_empty_states(page: Page) -> None:
     page.goto("/dashboard?store_id=corner-shop")
     if page.get_by_text("There is no store").count():
         pytest.skip("runs after the setup story that creates corner-shop")
-    expect(page.get_by_text("No session matches these filters.")).to_be_visible(timeout=30_000)
-    expect(page.get_by_text("No dwell in this selection.")).to_be_visible()
-    expect(page.get_by_text("No session in this selection.")).to_be_visible()
-    expect(page.get_by_text("Pick two periods to compare.")).to_be_visible()
+    # one empty state everywhere, naming what to do
+    for panel in ("heatmap-panel", "dwell-panel", "occupancy-panel", "compare-panel"):
+        empty = page.locator(f"#{panel}").get_by_test_id("no-match")
+        expect(empty).to_contain_text("No sessions match these filters", timeout=30_000)

@@ -40,11 +40,11 @@ function Dashboard(props: { store: Store; stores: Store[]; filters: Filters; que
   const metric = (query.get("metric") as Metric) || "occupancy";
   const normalize = (query.get("normalize") as Normalize) || "seconds";
   const panel: PanelProps = { af, fkey: `${JSON.stringify(af)}|${minVisit}`, minVisit, filters, query, exports: can(auth, "export") };
-  // First paint: the heatmap's request goes alone; the panels below it start a moment later
-  // so they do not queue in front of it on the analytics database.
+  // First paint: the heatmap (the first screen) loads alone; the panels below it start once it
+  // is drawn (or after 1 s), so their requests and plotly's 4.6 MB do not delay it.
   const [rest, setRest] = useState(false);
   useEffect(() => {
-    const t = setTimeout(() => setRest(true), 150);
+    const t = setTimeout(() => setRest(true), 1000);
     return () => clearTimeout(t);
   }, []);
   const extra = invented(filters);
@@ -63,7 +63,7 @@ function Dashboard(props: { store: Store; stores: Store[]; filters: Filters; que
       )}
       <FilterBar stores={props.stores} filters={filters} query={query} minVisit={minVisit} />
       <div class="dash-grid">
-        <HeatmapPanel {...panel} store={store} metric={metric} normalize={normalize} />
+        <HeatmapPanel {...panel} store={store} metric={metric} normalize={normalize} onSettled={() => setRest(true)} />
         {rest && (
           <>
             <DwellPanel {...panel} />

@@ -1,6 +1,6 @@
 // Where carts spend time: a smoothed heat over walkable floor (shelves drawn on top, no heat
 // inside them), or each zone filled by its share of dwell time. Hover says value and zone.
-import { useMemo, useState } from "preact/hooks";
+import { useEffect, useMemo, useState } from "preact/hooks";
 import { api, load, type DwellResult, type HeatmapGrid, type Store } from "../../api/client";
 import { FloorPlan, insidePolygon, obstacles } from "../../components/FloorPlan";
 import { ExportLinks } from "../../components/ExportLinks";
@@ -28,7 +28,7 @@ function zoneAt(store: Store, x: number, y: number): string {
   return z ? z.name.split(":")[0] : "outside the zones";
 }
 
-export function HeatmapPanel(props: PanelProps & { store: Store; metric: Metric; normalize: Normalize }) {
+export function HeatmapPanel(props: PanelProps & { store: Store; metric: Metric; normalize: Normalize; onSettled?: () => void }) {
   const { store, metric, normalize, query, af } = props;
   const view: View = query.get("heat_view") === "zones" ? "zones" : "heat";
   const [grid, retry, busy] = useLoad(
@@ -46,6 +46,10 @@ export function HeatmapPanel(props: PanelProps & { store: Store; metric: Metric;
     [props.fkey, props.minVisit, view],
   );
   const [hover, setHover] = useState<{ x: number; y: number } | null>(null);
+  const settled = (view === "heat" ? grid : dwell).state !== "loading";
+  useEffect(() => {
+    if (settled) requestAnimationFrame(() => props.onSettled?.());
+  }, [settled]);
   // format=grid always answers a HeatmapGrid (the union covers format=figure)
   const g = grid.state === "ok" && "values" in grid.data ? (grid.data as HeatmapGrid) : null;
   const unit = heatUnit(metric, normalize, g?.cell_m ?? 1);
