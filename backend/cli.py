@@ -21,6 +21,10 @@ COMMANDS: dict[str, tuple[str, str]] = {
     "demo-store": ("worker.sim.cli:demo_store", "Generate the synthetic demo supermarket."),
     "train": ("worker.train.cli:train", "Train a store's localization model."),
     "localize": ("worker.localize.cli:localize", "Localize one video file offline."),
+    "map": (
+        "worker.mapping.cli:map_group",
+        "Label mapping videos without poses (SfM + depth + floor plan), then accept.",
+    ),
     "bench": ("backend.cli:bench", "Benchmarks that print ratios against a baseline."),
 }
 

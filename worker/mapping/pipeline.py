@@ -1,0 +1,232 @@
+"""The `map` pipeline: mapping videos (+ depth) -> checked pieces -> placed on the floor plan.
+
+Writes a placement document (JSON, see ``docs/onboarding.md``) that ``egocart map accept`` turns
+into EgoCart-format labels. Nothing here reads a pose file.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from backend.stores.spec import StoreSpec
+from worker.mapping.camera import Intrinsics
+from worker.mapping.checks import Piece, check_and_cut
+from worker.mapping.keyframes import select_keyframes
+from worker.mapping.placement import (
+    Placement,
+    PlanGrids,
+    accepted,
+    place_by_points,
+    scan_points,
+    search,
+)
+from worker.mapping.reconstruct import _read_depth, reconstruct, segments
+
+Progress = Callable[[str, float], None]
+ENTRANCE_RADIUS_M = 0.6
+START_WINDOW_S = 6.0  # a first piece starting this soon after the video start is near the entrance
+
+
+def depth_dir_for(video: Path) -> Path | None:
+    d = video.with_name(f"{video.stem}_depth")
+    return d if d.is_dir() else None
+
+
+def _noop(stage: str, frac: float) -> None:
+    pass
+
+
+def _placement_json(p: Placement | None) -> dict[str, Any] | None:
+    if p is None:
+        return None
+
+    def fin(x: float) -> float | None:
+        return None if not math.isfinite(x) else round(float(x), 4)
+
+    return {
+        "R": [[float(v) for v in row] for row in p.R],
+        "t": [float(v) for v in p.t],
+        "method": p.method,
+        "cost": fin(p.cost),
+        "blocked_frac": fin(p.blocked_frac),
+        "scan_m": fin(p.scan_m),
+        "margin": fin(p.margin) if math.isfinite(p.margin) else ("inf" if p.margin > 0 else None),
+        "residual_m": fin(p.residual_m),
+    }
+
+
+def map_runs(
+    spec: StoreSpec,
+    videos: list[Path],
+    work: Path,
+    cam: Intrinsics | None = None,
+    max_segment: int = 150,
+    threads: int = 1,
+    progress: Progress = _noop,
+    log: Callable[[str], None] | None = None,
+) -> dict[str, Any]:
+    cam = cam or Intrinsics(height_m=spec.camera_height_m)
+    grids = PlanGrids.for_spec(spec, cam.height_m)
+    runs: list[dict[str, Any]] = []
+    pieces_out: list[dict[str, Any]] = []
+    unplaced: list[dict[str, Any]] = []
+    n_total = len(videos)
+    for vi, video in enumerate(videos):
+        run_id = video.stem
+        depth_dir = depth_dir_for(video)
+        base = vi / n_total
+        progress("keyframes", base)
+        kf = select_keyframes(video, work / "keyframes" / run_id, run_id)
+        c = cam.scaled_to(kf.width, kf.height) if kf.width != cam.width else cam
+        fps = kf.fps
+        runs.append(
+            {
+                "run_id": run_id,
+                "video": str(video),
+                "fps": fps,
+                "n_frames": kf.n_frames,
+                "width": kf.width,
+                "height": kf.height,
+                "keyframes": len(kf.indices),
+                "depth": depth_dir is not None,
+            }
+        )
+        for a, b, why in kf.bad_spans:
+            unplaced.append(_span(run_id, a, b, fps, why))
+        breaks = [
+            k
+            for k in range(1, len(kf.indices))
+            if any(kf.indices[k - 1] < a <= kf.indices[k] for a, _b, _w in kf.bad_spans)
+        ]
+        segs = segments(kf.indices, breaks, max_segment)
+        run_pieces: list[Piece] = []
+        for si, seg in enumerate(segs):
+            progress("reconstruct", base + (si + 0.5) / len(segs) / n_total)
+            fr = [kf.indices[k] for k in seg]
+            subs = reconstruct(
+                [kf.images[k] for k in seg], fr, work / "sfm" / f"{run_id}_{si:02d}", c,
+                depth_dir, threads=threads, log=log,
+            )  # fmt: skip
+            covered = np.zeros(len(fr), bool)
+            for sub in subs:
+                ps, dropped = check_and_cut(run_id, sub, fps)
+                run_pieces += ps
+                covered |= np.isin(np.asarray(fr), sub.frames)
+                for a, b, why in dropped:
+                    unplaced.append(_span(run_id, a, b, fps, why))
+            # keyframes no sub-model kept: report their spans
+            k = 0
+            while k < len(fr):
+                if covered[k]:
+                    k += 1
+                    continue
+                j = k
+                while j + 1 < len(fr) and not covered[j + 1]:
+                    j += 1
+                unplaced.append(_span(run_id, fr[k], fr[j] + 1, fps, "not reconstructed"))
+                k = j + 1
+        run_pieces.sort(key=lambda p: int(p.frames[0]))
+        progress("place", base + 0.95 / n_total)
+        prev: tuple[Piece, Placement] | None = None
+        for p in run_pieces:
+            depths = [_read_depth(depth_dir, int(f)) for f in p.frames]
+            pl: Placement | None = None
+            if math.isfinite(p.scale):
+                scan = scan_points(p.xy, p.uv, depths, c)
+                start_s = p.frames[0] / fps
+                if prev is None and start_s <= START_WINDOW_S and spec.entrance is not None:
+                    # the trip starts at the entrance; the cart moved little before this piece
+                    r = min(4.0, ENTRANCE_RADIUS_M + 0.6 * start_s)
+                    pl = search(grids, p.xy, scan, spec.entrance, r, "entrance")
+                elif prev is not None:
+                    pp, ppl = prev
+                    end = ppl.apply(pp.xy[-1:], pp.uv[-1:])[0][0]
+                    gap_s = (p.frames[0] - pp.frames[-1]) / fps
+                    r = min(3.0, 0.4 + 0.6 * gap_s)
+                    pl = search(grids, p.xy, scan, (float(end[0]), float(end[1])), r, "chain")
+                else:
+                    pl = search(grids, p.xy, scan, None, 0.0, "search")
+            ok = pl is not None and accepted(pl)
+            if ok:
+                assert pl is not None
+                prev = (p, pl)
+            pid = f"{run_id}#{len([q for q in pieces_out if q['run_id'] == run_id])}"
+            pieces_out.append(
+                {
+                    "id": pid,
+                    "run_id": run_id,
+                    "frames": [int(f) for f in p.frames],
+                    "span_s": [round(p.frames[0] / fps, 2), round(p.frames[-1] / fps, 2)],
+                    "xy": np.round(p.xy, 4).tolist(),
+                    "uv": np.round(p.uv, 5).tolist(),
+                    "scale": None if not math.isfinite(p.scale) else round(p.scale, 5),
+                    "checks": p.checks,
+                    "candidate": _placement_json(pl),
+                    "placement": _placement_json(pl) if ok else None,
+                    "status": "placed" if ok else "needs points",
+                }
+            )
+            if log:
+                log(f"{pid}: {pieces_out[-1]['status']} {pieces_out[-1]['candidate']}")
+    progress("done", 1.0)
+    return {
+        "version": 1,
+        "store_id": spec.slug,
+        "camera": {"width": cam.width, "height": cam.height, "hfov_deg": cam.hfov_deg},
+        "runs": runs,
+        "pieces": pieces_out,
+        "unplaced_spans": unplaced,
+    }
+
+
+def _span(run_id: str, a: int, b: int, fps: float, why: str) -> dict[str, Any]:
+    return {
+        "run_id": run_id,
+        "frames": [int(a), int(b)],
+        "start_s": round(a / fps, 2),
+        "end_s": round(b / fps, 2),
+        "reason": why,
+    }
+
+
+def piece_from_doc(d: dict[str, Any]) -> Piece:
+    scale = d.get("scale")
+    return Piece(
+        d["run_id"],
+        np.asarray(d["frames"], np.int64),
+        np.asarray(d["xy"], np.float64),
+        np.asarray(d["uv"], np.float64),
+        float("nan") if scale is None else float(scale),
+        dict(d.get("checks", {})),
+    )
+
+
+def set_points(
+    doc: dict[str, Any],
+    piece_id: str,
+    pairs: list[tuple[int, float, float]],
+    spec: StoreSpec | None = None,
+) -> dict[str, Any]:
+    """The admin's correction: keyframe -> plan point pairs place (or re-place) a piece."""
+    for d in doc["pieces"]:
+        if d["id"] == piece_id:
+            g = PlanGrids.for_spec(spec) if spec is not None else None
+            pl = place_by_points(piece_from_doc(d), pairs, g)
+            d["placement"] = _placement_json(pl)
+            d["placement"]["points"] = [[int(f), float(x), float(y)] for f, x, y in pairs]
+            d["status"] = "placed"
+            return d
+    raise KeyError(f"no piece {piece_id!r} in the placement")
+
+
+def load_doc(path: Path) -> dict[str, Any]:
+    doc: dict[str, Any] = json.loads(Path(path).read_text())
+    if doc.get("version") != 1 or "pieces" not in doc:
+        raise ValueError(f"{path} is not a placement file written by `egocart map`")
+    return doc
