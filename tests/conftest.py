@@ -60,6 +60,9 @@ def make_settings(data_dir: Path, database_url: str = "", **overrides: object) -
         "job_poll_seconds": 0.1,
         "ingest_poll_seconds": 0.2,
         "environment": "test",
+        # most tests upload to stores without a model and watch the job fail; the refusal up
+        # front is tested on its own (tests/mapping/test_upload_needs_model.py)
+        "upload_requires_model": False,
     }
     env.update(overrides)
     s = Settings(**env)  # type: ignore[arg-type]
@@ -80,6 +83,7 @@ def settings_env(settings: Settings) -> dict[str, str]:
             "EGOCART_JOB_POLL_SECONDS": str(settings.job_poll_seconds),
             "EGOCART_JOB_HANDLERS": settings.job_handlers,
             "EGOCART_ENVIRONMENT": "test",
+            "EGOCART_UPLOAD_REQUIRES_MODEL": "0" if not settings.upload_requires_model else "1",
             "PYTHONPATH": str(REPO),
         }
     )

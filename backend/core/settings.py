@@ -46,6 +46,9 @@ class Settings(BaseSettings):
     upload_max_bytes: int = Field(4 * 1024**3, gt=0)
     upload_chunk_bytes: int = Field(1024 * 1024, gt=0)
     store_quota_bytes: int = Field(200 * 1024**3, gt=0)
+    # Refuse shopper-video uploads up front for a store without an active localization model
+    # (they could only fail after queueing); mapping videos are never refused for that.
+    upload_requires_model: bool = True
     sample_fps: float = Field(3.0, gt=0, le=30)
     max_video_seconds: float = Field(4 * 3600.0, gt=0)
     max_video_pixels: int = Field(3840 * 2160, gt=0)

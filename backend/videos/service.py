@@ -30,6 +30,19 @@ class Accepted:
     created: bool
 
 
+NO_MODEL_MESSAGE = (
+    "store {store!r} has no localization model yet, so its videos cannot be localized: "
+    "upload mapping videos on the store page (or run `egocart map --store {store} VIDEO...`), "
+    "accept the placement and train a model first"
+)
+
+
+def _has_active_model(db: Session, store_id: str) -> bool:
+    from backend.modelversions.service import get_active_model_version
+
+    return get_active_model_version(db, store_id=store_id) is not None
+
+
 def localized_session_id(sha256: str) -> str:
     """A video's localized session id: one per video, so a rerun replaces it."""
     return f"loc-{sha256[:24]}"
@@ -71,6 +84,8 @@ def accept_upload(
             raise UploadError(f"no store {store_id!r}", 404)
         if upload.size == 0:
             raise UploadError("the file is empty", 422)
+        if settings.upload_requires_model and not _has_active_model(db, store_id):
+            raise UploadError(NO_MODEL_MESSAGE.format(store=store_id), 409)
         container = sniff_container(upload.head)
         if container is None:
             raise UploadError(f"not a supported video: {describe_unknown(upload.head)}", 415)

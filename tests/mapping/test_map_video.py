@@ -101,7 +101,9 @@ def test_mapping_video_becomes_labels_without_poses(
         assert res.exit_code == 0, res.output + repr(res.exception)
     doc = json.loads(placement.read_text())
     err = _errors(doc, hidden)
-    print(f"\nmap labels vs hidden ground truth: {json.dumps({k: round(v, 3) for k, v in err.items()})}")
+    print(
+        f"\nmap labels vs hidden ground truth: {json.dumps({k: round(v, 3) for k, v in err.items()})}"
+    )
     assert err["labelled"] >= 0.5
     assert err["pos_mean"] <= 0.3
     assert err["head_mean"] <= 3.0
