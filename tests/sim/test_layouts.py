@@ -12,7 +12,7 @@ import pyarrow.parquet as pq
 import pytest
 from click.testing import CliRunner
 
-from backend.stores.spec import StoreSpec
+from backend.domain.spec import StoreSpec
 from worker.sim import geometry, layouts
 from worker.sim.cli import demo_store
 from worker.sim.generate import TOUR_CLEARANCE_M, _tour_track, generate, tour_plan

@@ -22,7 +22,7 @@ from __future__ import annotations
 import itertools
 from dataclasses import asdict, dataclass
 
-from backend.stores.spec import Obstacle, StoreSpec, Zone
+from backend.domain.spec import Obstacle, StoreSpec, Zone
 from worker.sim.paths import Pt
 from worker.sim.textures import rng_for
 

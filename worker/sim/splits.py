@@ -14,7 +14,7 @@ from collections.abc import Mapping
 
 import numpy as np
 
-from backend.stores.spec import StoreSpec
+from backend.domain.spec import StoreSpec
 from worker.sim import geometry
 
 Frames = Mapping[str, np.ndarray]  # x, y, u, v, run_id, frame_in_run (e.g. a frames.parquet table)
