@@ -19,6 +19,7 @@ from typing import Any
 
 import click
 import numpy as np
+import pyarrow as pa
 from rich.console import Console
 from rich.progress import Progress
 from rich.table import Table
@@ -104,8 +105,46 @@ def _run(
     batch: int,
     show_markdown: bool,
 ) -> None:
+    """Generate, ingest, check DuckDB against pandas, time every endpoint, print the table."""
     store = GridStore()
     geo = StoreGeometry.from_spec(store.spec())
+    tables, items = _generate(console, tmp, store, points, session_s, fps, noise_m)
+    n_points, n_sessions = sum(t.num_rows for t in tables), len(items)
+    console.print(f"{n_points:,} points in {n_sessions} sessions of {session_s:g} s at {fps:g} fps")
+    db = AnalyticsDB(tmp / "analytics.duckdb")
+    _ingest(console, db, items, batch, n_points)
+    with console.status("pandas: loading and preparing the points"):
+        import pyarrow as pa
+
+        t0 = time.perf_counter()
+        df = ref.prepare(pa.concat_tables(tables).to_pandas())
+        prep_s = time.perf_counter() - t0
+    del tables
+    console.print(f"pandas prepare (durations, binned speed; once, not counted): {prep_s:.1f} s")
+    f_all = AnalyticsFilters(store_id=store.slug)
+    agree = _agree(db, df, geo, f_all)
+    rows = _time_cases(console, _cases(db, df, geo, f_all), repeats, pandas_repeats)
+    _report(console, rows, n_points, n_sessions, show_markdown)
+    console.print(
+        f"DuckDB and pandas agree on dwell and transitions: {'yes' if agree else 'NO'};"
+        f" goals: p95 <= {GOAL_P95_MS:g} ms warm, >= {GOAL_SPEEDUP:g}x pandas"
+    )
+    console.print(f"load average {os.getloadavg()[0]:.1f} at the end")
+    db.close()
+    if not agree:
+        raise click.ClickException("DuckDB and pandas disagree")
+
+
+def _generate(
+    console: Console,
+    tmp: Path,
+    store: GridStore,
+    points: int,
+    session_s: float,
+    fps: float,
+    noise_m: float,
+) -> tuple[list[pa.Table], list[tuple[Path, str]]]:
+    """Random sessions in chunks of 50, one Parquet file per session as the worker writes them."""
     n_sessions = max(1, math.ceil(points / (session_s * fps)))
     chunk = 50
     items: list[tuple[Path, str]] = []
@@ -129,10 +168,14 @@ def _run(
             tables.append(table)
             items += write_sessions(table, tmp / "parquet")
             progress.advance(task, n)
-    n_points = sum(t.num_rows for t in tables)
-    console.print(f"{n_points:,} points in {n_sessions} sessions of {session_s:g} s at {fps:g} fps")
+    return tables, items
 
-    db = AnalyticsDB(tmp / "analytics.duckdb")
+
+def _ingest(
+    console: Console, db: AnalyticsDB, items: list[tuple[Path, str]], batch: int, n_points: int
+) -> None:
+    """The bulk path (`ingest_many`: the next batch is read and derived while one is written),
+    then one-session replaces."""
     with Progress(console=console, transient=True) as progress:
         task = progress.add_task("ingesting", total=len(items))
         t0, c0 = time.perf_counter(), time.process_time()
@@ -142,7 +185,6 @@ def _run(
                 yield items[k : k + batch]
                 progress.advance(task, len(items[k : k + batch]))
 
-        # The bulk path (`ingest_many`: the next batch is read and derived while one is written).
         db.ingest_many(batches())
         ingest_s, ingest_cpu = time.perf_counter() - t0, time.process_time() - c0
     one = _times(lambda: db.ingest_session(*items[0]), 3)
@@ -153,18 +195,14 @@ def _run(
         f" threads; one-session replace p50 {_pct(one, 50):.0f} ms"
     )
 
-    with console.status("pandas: loading and preparing the points"):
-        import pyarrow as pa
 
-        t0 = time.perf_counter()
-        df = ref.prepare(pa.concat_tables(tables).to_pandas())
-        prep_s = time.perf_counter() - t0
-    del tables
-    console.print(f"pandas prepare (durations, binned speed; once, not counted): {prep_s:.1f} s")
+Case = tuple[str, Callable[[], Any], Callable[[], Any]]
 
-    f_all = AnalyticsFilters(store_id=store.slug)
+
+def _cases(db: AnalyticsDB, df: Any, geo: StoreGeometry, f_all: AnalyticsFilters) -> list[Case]:
+    """Every endpoint timed: (name, DuckDB call, pandas reference call)."""
     f_cut = AnalyticsFilters(
-        store_id=store.slug,
+        store_id=f_all.store_id,
         hours=list(range(10, 18)),
         weekdays=[1, 2, 3, 4, 5],
         sources=["localized"],
@@ -180,7 +218,7 @@ def _run(
             ref.dwell(df, fx)
             ref.transitions(df, fx)
 
-    cases: list[tuple[str, Callable[[], Any], Callable[[], Any]]] = [
+    return [
         ("dwell", lambda: dwell(db, f_all, geo), lambda: ref.dwell(df, f_all)),
         ("dwell, filtered", lambda: dwell(db, f_cut, geo), lambda: ref.dwell(df, f_cut)),
         ("transitions", lambda: transitions(db, f_all, geo), lambda: ref.transitions(df, f_all)),
@@ -214,7 +252,9 @@ def _run(
         ("compare", lambda: compare(db, f_all, geo, a=a, b=b), ref_compare),
     ]
 
-    # Same answers before timing anything.
+
+def _agree(db: AnalyticsDB, df: Any, geo: StoreGeometry, f_all: AnalyticsFilters) -> bool:
+    """Same answers from DuckDB and pandas on dwell and transitions, before timing anything."""
     got = dwell(db, f_all, geo)
     want = ref.dwell(df, f_all)
     want_total = want["total_s"].to_dict()
@@ -226,11 +266,16 @@ def _run(
         if z.visits
     )
     moves = {(t.from_zone, t.to_zone): t.count for t in transitions(db, f_all, geo).transitions}
-    agree = agree and moves == ref.transitions(df, f_all)[0]
+    return agree and moves == ref.transitions(df, f_all)[0]
 
-    table = Table(title=f"Analytics latency, {n_points:,} points, {n_sessions} sessions")
-    for col in ("endpoint", "DuckDB p50 ms", "DuckDB p95 ms", "pandas p50 ms", "speed-up", "goals"):
-        table.add_column(col, justify="left" if col == "endpoint" else "right")
+
+Row = tuple[str, list[float], list[float]]
+
+
+def _time_cases(
+    console: Console, cases: list[Case], repeats: int, pandas_repeats: int
+) -> list[Row]:
+    """Milliseconds per run of each case: DuckDB warm, then pandas."""
     with Progress(console=console, transient=True) as progress:
         task = progress.add_task("timing endpoints", total=len(cases))
         rows = []
@@ -240,6 +285,16 @@ def _run(
             p_ms = _times(pandas_fn, pandas_repeats)
             rows.append((name, d_ms, p_ms))
             progress.advance(task)
+    return rows
+
+
+def _report(
+    console: Console, rows: list[Row], n_points: int, n_sessions: int, show_markdown: bool
+) -> None:
+    """The latency table (and its Markdown) with the goals met or missed."""
+    table = Table(title=f"Analytics latency, {n_points:,} points, {n_sessions} sessions")
+    for col in ("endpoint", "DuckDB p50 ms", "DuckDB p95 ms", "pandas p50 ms", "speed-up", "goals"):
+        table.add_column(col, justify="left" if col == "endpoint" else "right")
     markdown = [
         "| endpoint | DuckDB p50 ms | DuckDB p95 ms | pandas p50 ms | speed-up | goals |",
         "|---|---:|---:|---:|---:|---|",
@@ -260,11 +315,3 @@ def _run(
     console.print(table)
     if show_markdown:
         console.print("\n".join(markdown), markup=False, highlight=False, soft_wrap=True)
-    console.print(
-        f"DuckDB and pandas agree on dwell and transitions: {'yes' if agree else 'NO'};"
-        f" goals: p95 <= {GOAL_P95_MS:g} ms warm, >= {GOAL_SPEEDUP:g}x pandas"
-    )
-    console.print(f"load average {os.getloadavg()[0]:.1f} at the end")
-    db.close()
-    if not agree:
-        raise click.ClickException("DuckDB and pandas disagree")

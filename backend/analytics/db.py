@@ -1,13 +1,15 @@
 """The DuckDB owner: only the API process opens analytics.duckdb (ARCHITECTURE decision 2).
 
-The definitions every metric shares are in `definitions.py`.
+`AnalyticsDB` ties the parts together: the tables (`ddl.py`, rebuilt from the points when a file
+is from an older version), the recycled connection (`connection.py`), the ingest pipeline
+(`pipeline.py`) and the derived rows (`ingest/`). The definitions every metric shares are in
+`definitions.py`.
 """
 
 from __future__ import annotations
 
 import threading
 from collections.abc import Iterable, Iterator, Sequence
-from concurrent.futures import Future, ThreadPoolExecutor
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
@@ -15,6 +17,15 @@ from pathlib import Path
 import duckdb
 import pyarrow as pa
 
+from backend.analytics.connection import RecycledConnection
+from backend.analytics.ddl import (
+    ALL_DDL,
+    DERIVED_TABLES,
+    POINTS_INSERT_SQL,
+    READ_SQL,
+    SESSION_TABLES,
+    outdated_tables,
+)
 from backend.analytics.definitions import (
     CELL_SIZES_M,
     MAX_POINT_GAP_S,
@@ -22,8 +33,7 @@ from backend.analytics.definitions import (
     STOP_SPEED_MPS,
 )
 from backend.analytics.ingest import derive_points, derive_tables
-from backend.analytics.visits import STAYS_DDL
-from backend.core.memory import release_free_memory
+from backend.analytics.pipeline import run_pipelined
 from backend.domain.trajectory import COLUMNS
 
 __all__ = [
@@ -34,117 +44,6 @@ __all__ = [
     "AnalyticsDB",
     "PreparedBatch",
 ]
-
-POINTS_DDL = """
-CREATE TABLE IF NOT EXISTS points (
-    session_id VARCHAR NOT NULL,
-    store_id VARCHAR NOT NULL,
-    frame_index INTEGER NOT NULL,
-    t DOUBLE NOT NULL,
-    ts TIMESTAMPTZ NOT NULL,
-    x REAL NOT NULL,
-    y REAL NOT NULL,
-    u REAL NOT NULL,
-    v REAL NOT NULL,
-    heading_deg REAL NOT NULL,
-    zone_id SMALLINT NOT NULL,
-    zone_confidence REAL,
-    position_sigma_m REAL,
-    source VARCHAR NOT NULL,
-    dur_s DOUBLE NOT NULL,
-    speed_mps DOUBLE,
-    hour_ts TIMESTAMP NOT NULL
-)
-"""
-
-SESSIONS_DDL = """
-CREATE TABLE IF NOT EXISTS ingested_sessions (
-    session_id VARCHAR PRIMARY KEY,
-    store_id VARCHAR NOT NULL,
-    source VARCHAR NOT NULL,
-    start_ts TIMESTAMPTZ NOT NULL,
-    end_ts TIMESTAMPTZ NOT NULL,
-    duration_s DOUBLE NOT NULL,
-    n_points INTEGER NOT NULL,
-    ingested_at TIMESTAMPTZ NOT NULL DEFAULT now()
-)
-"""
-
-DERIVED_DDL = (
-    STAYS_DDL,
-    """
-    CREATE TABLE IF NOT EXISTS zone_runs (
-        session_id VARCHAR NOT NULL,
-        store_id VARCHAR NOT NULL,
-        source VARCHAR NOT NULL,
-        run_index INTEGER NOT NULL,
-        zone_id SMALLINT NOT NULL,
-        start_t DOUBLE NOT NULL,
-        end_t DOUBLE NOT NULL,
-        start_ts TIMESTAMP NOT NULL,
-        duration_s DOUBLE NOT NULL,
-        n_points INTEGER NOT NULL
-    )
-    """,
-    """
-    CREATE TABLE IF NOT EXISTS still_runs (
-        session_id VARCHAR NOT NULL,
-        store_id VARCHAR NOT NULL,
-        source VARCHAR NOT NULL,
-        run_index INTEGER NOT NULL,
-        zone_id SMALLINT NOT NULL,
-        start_t DOUBLE NOT NULL,
-        start_ts TIMESTAMP NOT NULL,
-        duration_s DOUBLE NOT NULL,
-        x DOUBLE NOT NULL,
-        y DOUBLE NOT NULL
-    )
-    """,
-    """
-    CREATE TABLE IF NOT EXISTS cells (
-        session_id VARCHAR NOT NULL,
-        store_id VARCHAR NOT NULL,
-        source VARCHAR NOT NULL,
-        hour_ts TIMESTAMP NOT NULL,
-        cell_m REAL NOT NULL,
-        ix INTEGER NOT NULL,
-        iy INTEGER NOT NULL,
-        seconds DOUBLE NOT NULL,
-        n_points INTEGER NOT NULL,
-        entries INTEGER NOT NULL,
-        seen_before BIGINT NOT NULL,
-        entered_before BIGINT NOT NULL
-    )
-    """,
-    """
-    CREATE TABLE IF NOT EXISTS session_hours (
-        session_id VARCHAR NOT NULL,
-        store_id VARCHAR NOT NULL,
-        source VARCHAR NOT NULL,
-        hour_ts TIMESTAMP NOT NULL,
-        zone_id SMALLINT NOT NULL,
-        seconds DOUBLE NOT NULL,
-        still_s DOUBLE NOT NULL,
-        n_points INTEGER NOT NULL
-    )
-    """,
-)
-
-
-READ_SQL = f"""
-SELECT {", ".join(COLUMNS)} FROM read_parquet($files)
-WHERE session_id IN (SELECT unnest($sessions))
-"""
-
-POINTS_INSERT_SQL = """
-INSERT INTO points SELECT session_id, store_id, frame_index, t, ts, x, y, u, v, heading_deg,
-    zone_id, zone_confidence, position_sigma_m, source, dur_s, speed_mps, hour_ts
-FROM _stage
-"""
-
-# Derived tables come from `ingest.derive_tables` (numpy segment reductions over the sorted
-# points) and are inserted as Arrow tables, in this order.
-DERIVED_TABLES = ("ingested_sessions", "zone_runs", "stays", "still_runs", "cells", "session_hours")
 
 
 @dataclass(frozen=True)
@@ -158,71 +57,48 @@ class PreparedBatch:
 
 
 class AnalyticsDB:
-    """One read-write DuckDB connection; readers use per-call cursors (MVCC snapshots)."""
+    """analytics.duckdb: sessions in, cursors out (see `RecycledConnection` for the cursors)."""
 
-    # DuckDB 2.0 keeps native memory after queries with joins (about 1.7 kB each, measured: a
-    # loop of joins on one connection grows the process's malloc heap by 10-30 MiB over tens of
-    # thousands of queries, and closing the connection frees it all). Long-running readers would
-    # grow for hours, so the connection is reopened after `recycle_after` cursors (0: never). A reopen
-    # waits for cursors in flight (at most RECYCLE_WAIT_S, else it retries later).
-    RECYCLE_WAIT_S = 2.0
+    RECYCLE_WAIT_S = RecycledConnection.RECYCLE_WAIT_S
 
     def __init__(self, path: Path | str, *, recycle_after: int = 5000) -> None:
-        self.recycle_after = recycle_after
         self.path = Path(path) if str(path) != ":memory:" else path
         if isinstance(self.path, Path):
             self.path.parent.mkdir(parents=True, exist_ok=True)
-        self._con = duckdb.connect(str(path))
+        self._conn = RecycledConnection(self.path, recycle_after=recycle_after)
         self._write_lock = threading.Lock()
-        self._gate = threading.Condition()
-        self._active = 0  # cursors open now
-        self._served = 0  # cursors opened since the connection was (re)opened
-        self._recycling = False
-        self._held = threading.local()  # cursors this thread holds (nested ones never wait)
-        self.recycles = 0
         with self._write_lock:
-            self._con.execute("SET TimeZone = 'UTC'")
-            old = self._outdated_tables()
-            self._con.execute("BEGIN TRANSACTION")
+            con = self._conn.con
+            old = outdated_tables(con)
+            con.execute("BEGIN TRANSACTION")
             try:
                 if old:
                     # Points are the source of truth: keep them, rebuild every other table.
-                    self._con.execute("ALTER TABLE points RENAME TO points_v0")
+                    con.execute("ALTER TABLE points RENAME TO points_v0")
                     for table in old - {"points"}:
-                        self._con.execute(f"DROP TABLE {table}")
-                for ddl in (POINTS_DDL, SESSIONS_DDL, *DERIVED_DDL):
-                    self._con.execute(ddl)
+                        con.execute(f"DROP TABLE {table}")
+                for ddl in ALL_DDL:
+                    con.execute(ddl)
                 if old:
-                    self._rebuild_from(self._con, "points_v0")
-                self._con.execute("COMMIT")
+                    self._rebuild_from(con, "points_v0")
+                con.execute("COMMIT")
             except BaseException:
-                self._con.execute("ROLLBACK")
+                con.execute("ROLLBACK")
                 raise
 
-    def _outdated_tables(self) -> set[str]:
-        """The tables of this file, if any of them differs from this version's schema."""
+    @property
+    def recycle_after(self) -> int:
+        """Cursors served before the connection is reopened (0: never)."""
+        return self._conn.recycle_after
 
-        def columns(con: duckdb.DuckDBPyConnection) -> dict[str, list[tuple[str, str]]]:
-            rows = con.execute(
-                "SELECT table_name, column_name, data_type FROM information_schema.columns"
-                " WHERE table_schema = 'main' ORDER BY table_name, ordinal_position"
-            ).fetchall()
-            out: dict[str, list[tuple[str, str]]] = {}
-            for table, col, kind in rows:
-                out.setdefault(table, []).append((col, kind))
-            return out
+    @recycle_after.setter
+    def recycle_after(self, value: int) -> None:
+        self._conn.recycle_after = value
 
-        have = {t: c for t, c in columns(self._con).items() if t in self.session_tables}
-        if "points" not in have:
-            return set()
-        scratch = duckdb.connect()
-        for ddl in (POINTS_DDL, SESSIONS_DDL, *DERIVED_DDL):
-            scratch.execute(ddl)
-        want = columns(scratch)
-        scratch.close()
-        if all(have.get(t) == want[t] for t in want):
-            return set()
-        return set(have)
+    @property
+    def recycles(self) -> int:
+        """How often the connection was reopened."""
+        return self._conn.recycles
 
     def _rebuild_from(self, cur: duckdb.DuckDBPyConnection, table: str) -> None:
         """Derive every table again from the points of a file made by an older version."""
@@ -238,58 +114,13 @@ class AnalyticsDB:
         cur.execute(f"DROP TABLE {table}")
 
     def close(self) -> None:
-        with self._gate:
-            self.recycle_after = 0
-            self._gate.wait_for(lambda: not self._recycling, 10 * self.RECYCLE_WAIT_S)
-            self._con.close()
+        self._conn.close()
 
     @contextmanager
     def cursor(self) -> Iterator[duckdb.DuckDBPyConnection]:
         """A cursor for one thread; it sees only committed sessions."""
-        held = getattr(self._held, "n", 0)
-        with self._gate:
-            while self._recycling and held == 0:
-                self._gate.wait()
-            cur = self._con.cursor()
-            self._active += 1
-            self._served += 1
-        self._held.n = held + 1
-        try:
+        with self._conn.cursor() as cur:
             yield cur
-        finally:
-            cur.close()
-            self._held.n = held
-            with self._gate:
-                self._active -= 1
-                due = (
-                    self.recycle_after > 0
-                    and self._served >= self.recycle_after
-                    and not self._recycling
-                    and isinstance(self.path, Path)
-                )
-                if due:
-                    self._recycling = True
-                self._gate.notify_all()
-            if due:
-                threading.Thread(target=self._recycle, name="duckdb-recycle", daemon=True).start()
-
-    def _recycle(self) -> None:
-        """Close and reopen the connection once no cursor is open; new cursors wait meanwhile."""
-        try:
-            with self._gate:
-                if not self._gate.wait_for(lambda: self._active == 0, self.RECYCLE_WAIT_S):
-                    self._served = self.recycle_after // 2  # busy: try again a little later
-                    return
-                self._con.close()
-                self._con = duckdb.connect(str(self.path))
-                self._con.execute("SET TimeZone = 'UTC'")
-                self._served = 0
-                self.recycles += 1
-        finally:
-            with self._gate:
-                self._recycling = False
-                self._gate.notify_all()
-        release_free_memory()
 
     def ingest_session(self, parquet_path: Path | str, session_id: str) -> int:
         """Replace one session's points (and derived rows) with the Parquet file's, atomically."""
@@ -305,24 +136,7 @@ class AnalyticsDB:
         """`ingest_sessions` for each batch, one transaction each, pipelined: one background
         thread reads and derives the next batch while this one is written (both release the
         GIL). Batches before a failing one stay committed; returns the points ingested."""
-        total = 0
-        with ThreadPoolExecutor(max_workers=1, thread_name_prefix="ingest-prepare") as pool:
-            it = iter(b for b in batches if b)
-            first = next(it, None)
-            if first is None:
-                return 0
-            pending: Future[PreparedBatch] = pool.submit(self.prepare, first)
-            try:
-                while True:
-                    batch = pending.result()
-                    nxt = next(it, None)
-                    if nxt is not None:
-                        pending = pool.submit(self.prepare, nxt)
-                    total += self.write(batch)
-                    if nxt is None:
-                        return total
-            finally:
-                pending.cancel()
+        return run_pipelined(batches, self.prepare, self.write)
 
     def prepare(self, items: Sequence[tuple[Path | str, str]]) -> PreparedBatch:
         """Read the sessions' Parquet files and derive every row to insert; takes no lock and
@@ -415,15 +229,7 @@ class AnalyticsDB:
                 cur.execute(f"DELETE FROM {table} WHERE session_id = ?", [sid])
 
     # Every table keyed by session; a replace deletes from all of them in the same transaction.
-    session_tables: tuple[str, ...] = (
-        "points",
-        "ingested_sessions",
-        "zone_runs",
-        "stays",
-        "still_runs",
-        "cells",
-        "session_hours",
-    )
+    session_tables: tuple[str, ...] = SESSION_TABLES
     # Extra derived tables of other modules: called as hook(cursor, session_id) inside the ingest
     # transaction, after the built-in tables are filled.
     ingest_hooks: tuple = ()

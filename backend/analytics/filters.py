@@ -3,12 +3,11 @@
 from __future__ import annotations
 
 from datetime import date, datetime, time, timedelta
-from typing import Literal
 from zoneinfo import ZoneInfo, ZoneInfoNotFoundError
 
 from pydantic import BaseModel, Field, field_validator
 
-Source = Literal["localized", "simulated", "ground_truth"]
+from backend.domain.trajectory import Source
 
 
 class AnalyticsFilters(BaseModel):

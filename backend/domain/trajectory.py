@@ -15,12 +15,16 @@ from __future__ import annotations
 import datetime as dt
 import os
 from pathlib import Path
+from typing import Literal, get_args
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-SOURCES = ("localized", "simulated", "ground_truth")
+# Where a session's points come from; the API's filter type and (through OpenAPI) the frontend's
+# `Source` are this Literal.
+Source = Literal["localized", "simulated", "ground_truth"]
+SOURCES: tuple[Source, ...] = get_args(Source)
 
 POINT_SCHEMA = pa.schema(
     [

@@ -8,10 +8,12 @@ The rule is the exact polygon test on the zone polygons of the StoreSpec, never 
 * where zones overlap the lowest zone id wins; a point outside every zone gets ``-1``
   ("no zone"; analytics leave such frames out of dwell, see ``backend.domain.dwell``).
 
-Ground truth (``worker.sim``), predictions (``worker.localize``) and the analytics tests all call
-``zone_of`` / ``zone_of_points``, so dwell error compares like with like. Rasters of zones
-(the smoother's 0.5 m state space, the renderer's floor colours) are *derived* from this
-function at cell centres; they are a speed device, not a second definition.
+Ground truth (``worker.sim``), predictions (``worker.localize``: ``Localizer.smooth`` relabels the
+smoothed position with it) and the analytics tests all call ``zone_of`` / ``zone_of_points``, so
+dwell error compares like with like. Zone rasters are speed devices, not labels: the renderer's
+floor colours and ``worker.sim.geometry.zone_grid`` sample this function at cell centres; the
+smoother's state space (``worker.localize.geometry.rasterize``) counts every cell a polygon
+touches and fills cells outside all zones with the nearest zone, so every cell has a class.
 """
 
 from __future__ import annotations

@@ -2,8 +2,11 @@
 // the analytics API's query parameters.
 import type { AnalyticsFilters } from "./api/client";
 
-export type Source = "localized" | "simulated" | "ground_truth";
-export const SOURCES: Source[] = ["localized", "simulated", "ground_truth"];
+/** A data source, typed from the API schema (backend.domain.trajectory.Source). */
+export type Source = NonNullable<AnalyticsFilters["sources"]>[number];
+// Every source once: tsc fails here when the backend adds or drops one.
+const EVERY_SOURCE: Record<Source, true> = { localized: true, simulated: true, ground_truth: true };
+export const SOURCES = Object.keys(EVERY_SOURCE) as Source[];
 export const WEEKDAYS = ["Mon", "Tue", "Wed", "Thu", "Fri", "Sat", "Sun"];
 
 export interface Filters {

@@ -2,12 +2,13 @@ import { api, load, type Session } from "../api/client";
 import { can, useAuth } from "../auth";
 import { ClientCsv } from "../components/ExportLinks";
 import { navigate, useLocation } from "../router";
+import { SOURCES } from "../filters";
 import { useLoad, useStores } from "../stores";
 import { Empty, ErrorBox, Link, Loading, StatusBadge, fmtDate, fmtDuration, fmtNum } from "../components/ui";
 
 const PAGE = 50;
 const STATUSES = ["", "pending", "processing", "written", "ready", "failed"];
-const SOURCES = ["", "localized", "simulated", "ground_truth"];
+const SOURCE_CHOICES = ["", ...SOURCES];
 
 export function SessionsPage() {
   const { query } = useLocation();
@@ -86,7 +87,7 @@ export function SessionsPage() {
         <label>
           Source
           <select value={source} onChange={(e) => setParam("source", e.currentTarget.value)}>
-            {SOURCES.map((s) => (
+            {SOURCE_CHOICES.map((s) => (
               <option key={s} value={s}>
                 {s ? s.replace("_", " ") : "Any source"}
               </option>
