@@ -3,12 +3,12 @@
 from __future__ import annotations
 
 from datetime import date, datetime, time, timedelta
-from typing import Literal
 from zoneinfo import ZoneInfo, ZoneInfoNotFoundError
 
 from pydantic import BaseModel, Field, field_validator
 
-Source = Literal["localized", "simulated", "ground_truth"]
+from backend.domain.trajectory import Source
+
 # What the API and the dashboard show when no source is asked for: real (localized) sessions
 # only. Simulated and ground-truth data are opt-in, and a page that includes them says so.
 DEFAULT_SOURCES: tuple[Source, ...] = ("localized",)
