@@ -76,6 +76,7 @@ POLICY: dict[tuple[str, str], Rule | Public] = {
     ("GET", "/api/sessions"): VIEW_OR_OWN,
     ("GET", "/api/sessions/{session_id}"): VIEW_OR_OWN,
     ("GET", "/api/sessions/{session_id}/trajectory"): VIEW_OR_OWN,
+    ("POST", "/api/sessions/{session_id}/include"): ADMIN_ONLY,
     ("GET", "/api/sessions/{session_id}/trajectory.csv"): EXPORT,
     ("GET", "/api/sessions/{session_id}/frames"): VIEW_OR_OWN,
     ("GET", "/api/sessions/{session_id}/frames/{frame_index}.jpg"): VIEW_OR_OWN,

@@ -10,7 +10,7 @@ from fastapi import APIRouter, HTTPException, Query, Request
 from fastapi.responses import FileResponse, StreamingResponse
 from pydantic import BaseModel
 
-from backend.api.deps import Analytics, DbSession, SettingsDep
+from backend.api.deps import Analytics, CurrentUser, DbSession, SettingsDep
 from backend.api.security import owner_scope
 from backend.sessions import service
 from backend.sessions.models import CartSession, SessionStatus
@@ -61,6 +61,28 @@ def get_session(session_id: str, db: DbSession) -> CartSession:
     if s is None:
         raise HTTPException(404, f"no session {session_id!r}")
     return s
+
+
+@router.post("/{session_id}/include", response_model=SessionOut)
+def include_session(
+    session_id: str, db: DbSession, user: CurrentUser, analytics: Analytics, settings: SettingsDep
+) -> CartSession:
+    """Include a session that needs review in analytics (administrators): its frames did not
+    look like the store, and an administrator has checked that it is the right store."""
+    try:
+        return service.include_session(
+            db,
+            analytics,
+            session_id,
+            data_dir=settings.data_dir,
+            by=user.username,
+        )
+    except LookupError as exc:
+        raise HTTPException(404, str(exc)) from exc
+    except service.NotReviewable as exc:
+        raise HTTPException(409, str(exc)) from exc
+    except FileNotFoundError as exc:
+        raise HTTPException(409, str(exc)) from exc
 
 
 @router.get("/{session_id}/trajectory", response_model=TrajectoryOut)

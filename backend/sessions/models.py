@@ -17,6 +17,9 @@ class SessionStatus(enum.StrEnum):
     processing = "processing"  # the worker is localizing it
     written = "written"  # trajectory Parquet in place, waiting for the API to ingest
     ready = "ready"  # ingested into analytics
+    # Written, but too many frames did not look like the store: not in analytics until an
+    # administrator includes it (summary["review_reason"] says why).
+    needs_review = "needs_review"
     failed = "failed"
 
 

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -11,6 +12,7 @@ import torch
 
 from backend.stores.spec import StoreSpec
 from worker.localize.errors import LocalizationError
+from worker.localize.evidence import OodModel, fit_ood_from_index
 from worker.localize.model import PoseModel
 from worker.localize.retrieval import RetrievalIndex
 from worker.localize.smoother import SmootherParams
@@ -41,6 +43,14 @@ class ModelArtifact:
     @property
     def smoother_params(self) -> SmootherParams:
         return SmootherParams(**self.config["smoother"])
+
+    @cached_property
+    def ood(self) -> OodModel:
+        """Out-of-store thresholds recorded at training; for a model trained before they were
+        recorded, estimated once from its retrieval index (similarity only, logged warning)."""
+        if "ood" in self.config:
+            return OodModel.from_dict(self.config["ood"])
+        return fit_ood_from_index(self.index.emb)
 
     @property
     def grid_res(self) -> float:

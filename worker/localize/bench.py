@@ -134,6 +134,7 @@ def evaluate_sessions(data: Path, model_dir: Path, sample_fps: float, limit: int
     """Localize demo session videos end to end; dwell error and speed per stage."""
     import pyarrow.parquet as pq
 
+    from backend.sessions.quality import quality, review_reason
     from backend.stores.spec import StoreSpec
     from worker.localize.artifact import STORE
     from worker.localize.pipeline import get_localizer, localize_video_timed
@@ -171,6 +172,11 @@ def evaluate_sessions(data: Path, model_dir: Path, sample_fps: float, limit: int
         zacc = float(
             100 * np.mean(table.column("zone_id").to_numpy() == gt["zone_id"].to_numpy()[gi])
         )
+        q = quality(
+            table.column("zone_id").to_numpy(),
+            table.column("position_sigma_m").to_numpy(),
+            table.column("zone_confidence").to_numpy(),
+        )
         out.append(
             {
                 "session": sess.name,
@@ -179,6 +185,9 @@ def evaluate_sessions(data: Path, model_dir: Path, sample_fps: float, limit: int
                 "dwell_error_pct": float(100 * np.abs(pred_d - gt_d).sum() / max(end, 1e-9)),
                 "pos_mean_m": float(err.mean()),
                 "zone_acc_pct": zacc,
+                "unlocalized_pct": 100.0 * q["unlocalized_frames"] / max(1, q["frames"]),
+                "quality_score": q["score"],
+                "verdict": "needs review" if review_reason(q) else "ready",
             }
         )
         for k, v in times.items():
@@ -199,6 +208,116 @@ def evaluate_sessions(data: Path, model_dir: Path, sample_fps: float, limit: int
         "stage_seconds": stage_tot,
         "end_to_end_fps": frames_tot / total,
         "backbone_fps": frames_tot / backbone_s,
+    }
+
+
+def _verdict(loc: Any, feats: np.ndarray, dt: float) -> tuple[np.ndarray, dict[str, Any], str]:
+    """Per-frame out-of-store flags, the smoothed track's quality and the session verdict."""
+    from backend.sessions.quality import quality, review_reason
+
+    _, obs, _ = loc.observations(feats)
+    flags = loc.out_of_store(obs)
+    track = loc.smooth(obs, dt)
+    q = quality(track.zone_id, track.position_sigma_m, track.zone_confidence)
+    return flags, q, "needs review" if review_reason(q) else "ready"
+
+
+def evaluate_ood(
+    loc: Any, data: Path, sample_fps: float, n_frames: int = 90, seed: int = 0
+) -> dict[str, Any]:
+    """Out-of-store rows: detection on foreign frames, false alarms on the store's own frames.
+
+    Foreign: another layout (rendered), colour bars, noise, black frames, each as a video of
+    n_frames sampled frames (its verdict must never be "ready"); a covered lens for a stretch
+    inside one of the store's sessions. Own: the held-out test runs (frames flagged) and, in
+    evaluate_sessions, the sessions' unlocalized share and verdict."""
+    from worker.localize.dataset import find_split, load_egocart_split
+    from worker.localize.foreign import FOREIGN_KINDS, covered_lens, foreign_frames
+    from worker.localize.video import decode_sampled
+
+    h, w = loc.art.input_hw
+    dt = 1.0 / sample_fps
+    rows: list[dict[str, Any]] = []
+    for kind in FOREIGN_KINDS:
+        feats = loc.features(foreign_frames(kind, n_frames, w, h, seed))
+        flags, q, verdict = _verdict(loc, feats, dt)
+        rows.append(
+            {
+                "input": kind.replace("_", " "),
+                "frames": len(flags),
+                "flagged_pct": 100.0 * float(flags.mean()),
+                "unlocalized_pct": 100.0 * q["unlocalized_frames"] / max(1, q["frames"]),
+                "verdict": verdict,
+                "foreign": True,
+            }
+        )
+    sdir = data / "sessions"
+    videos = (
+        [
+            v
+            for p in sorted(sdir.iterdir())
+            if p.is_dir()
+            for v in (p / "video.mp4", p / "video.webm")
+            if v.exists()
+        ]
+        if sdir.is_dir()
+        else []
+    )
+    if videos:
+        dec = decode_sampled(videos[0], sample_fps, loc.art.input_hw)
+        frames = list(dec.frames)
+        n = len(frames)
+        a, b = n // 3, min(n, n // 3 + n_frames // 3)  # a 10 s stretch at 3 fps
+        frames[a:b] = covered_lens(frames[a:b], seed)
+        feats = loc.features(frames)
+        flags, q, verdict = _verdict(loc, feats, dt)
+        _, obs, _ = loc.observations(feats)
+        track = loc.smooth(obs, dt)
+        from backend.sessions.quality import unlocalized_mask
+
+        un = unlocalized_mask(track.zone_id, track.position_sigma_m)
+        inside = np.zeros(n, bool)
+        inside[a:b] = True
+        rows.append(
+            {
+                "input": f"covered lens {b - a} frames inside a {n}-frame session",
+                "frames": int(b - a),
+                "flagged_pct": 100.0 * float(flags[inside].mean()),
+                "unlocalized_pct": 100.0 * float(un[inside].mean()),
+                "own_flagged_pct": 100.0 * float(flags[~inside].mean()),
+                "verdict": verdict,
+                "foreign": True,
+            }
+        )
+    split = find_split(data, "test_set")
+    own_flagged = own_frames = 0
+    if split is not None:
+        fr = load_egocart_split(split, len(loc.art.store.zones))
+        feats = loc.features([fr.image(i) for i in range(len(fr))])
+        for r in np.unique(fr.run):
+            sel = np.nonzero(fr.run == r)[0]
+            _, obs, _ = loc.observations(feats[sel])
+            own_flagged += int(loc.out_of_store(obs).sum())
+            own_frames += len(sel)
+        rows.append(
+            {
+                "input": f"own held-out test runs ({len(np.unique(fr.run))})",
+                "frames": own_frames,
+                "flagged_pct": 100.0 * own_flagged / max(1, own_frames),
+                "unlocalized_pct": None,
+                "verdict": None,
+                "foreign": False,
+            }
+        )
+    foreign = [r for r in rows if r["foreign"]]
+    n_f = sum(r["frames"] for r in foreign)
+    det = sum(r["flagged_pct"] * r["frames"] for r in foreign) / max(1, n_f)
+    return {
+        "rows": rows,
+        "detection_pct": det,
+        "own_false_alarm_pct": 100.0 * own_flagged / max(1, own_frames) if own_frames else None,
+        "foreign_ready": [r["input"] for r in foreign if r["verdict"] == "ready"],
+        "thresholds": loc.art.ood.to_dict(),
     }
 
 
@@ -241,6 +360,12 @@ def _fmt(v: Any, nd: int = 2) -> str:
     help="Demo sessions to localize end to end.",
 )
 @click.option("--sample-fps", default=3.0, show_default=True, type=float)
+@click.option(
+    "--ood/--no-ood",
+    default=True,
+    show_default=True,
+    help="Out-of-store rows: foreign frames (another layout, test patterns, covered lens).",
+)
 def bench_localization(
     data: Path,
     model_dir: Path | None,
@@ -249,6 +374,7 @@ def bench_localization(
     max_frames: int,
     n_sessions: int,
     sample_fps: float,
+    ood: bool,
 ) -> None:
     """Thesis-style localization table (Table 6.2) per condition."""
     from rich.console import Console
@@ -328,6 +454,8 @@ def bench_localization(
             "pos mean (m)",
             "zone acc (%)",
             "dwell error (%)",
+            "unlocalized (%)",
+            "verdict",
         ):
             st.add_column(col, justify="right")
         for s in sess["sessions"]:
@@ -338,6 +466,8 @@ def bench_localization(
                 _fmt(s["pos_mean_m"]),
                 _fmt(s["zone_acc_pct"], 1),
                 _fmt(s["dwell_error_pct"], 1),
+                _fmt(s["unlocalized_pct"], 1),
+                s["verdict"],
             )
         console.print(st)
         stages = ", ".join(
@@ -350,6 +480,29 @@ def bench_localization(
             f"per frame: {stages}; thesis Inception-V3 PoseNet: 100 frames / 34 s = 2.9 frames/s on 6 cores"
         )
         result["sessions"] = sess
+    if ood:
+        res = evaluate_ood(loc, data, sample_fps)
+        ot = Table(title="out of store: frames flagged as not this store, and the video's verdict")
+        for col in ("input", "frames", "flagged (%)", "unlocalized (%)", "verdict"):
+            ot.add_column(col, justify="left" if col == "input" else "right")
+        for r in res["rows"]:
+            ot.add_row(
+                r["input"],
+                str(r["frames"]),
+                _fmt(r["flagged_pct"], 1),
+                _fmt(r["unlocalized_pct"], 1),
+                r["verdict"] or "—",
+            )
+        console.print(ot)
+        own_sess = [s["unlocalized_pct"] for s in sess.get("sessions", [])] if sess else []
+        fa = res["own_false_alarm_pct"]
+        console.print(
+            f"detection {res['detection_pct']:.1f}% of foreign frames flagged (target ≥ 99%); "
+            f"false alarms {_fmt(fa, 2)}% of own held-out frames (target ≤ 1%)"
+            + (f", own sessions unlocalized {max(own_sess):.2f}% at most" if own_sess else "")
+            + f"; foreign videos ending ready: {', '.join(res['foreign_ready']) or 'none'}"
+        )
+        result["ood"] = res
     if json_out:
         json_out.parent.mkdir(parents=True, exist_ok=True)
         json_out.write_text(json.dumps(result, indent=2) + "\n")

@@ -24,6 +24,7 @@ from worker.localize.backbone import (
 )
 from worker.localize.dataset import FrameSet
 from worker.localize.errors import LocalizationError
+from worker.localize.evidence import OodModel, fit_ood
 from worker.localize.metrics import position_errors, summarize
 from worker.localize.model import PoseModel, PoseZoneHead, npp_loss
 from worker.localize.retrieval import RetrievalIndex
@@ -156,6 +157,113 @@ def fit_heads(
     return PoseModel(head.eval(), pos_mean, pos_scale)
 
 
+def _record_ood(
+    pose: PoseModel,
+    clean: np.ndarray,
+    aug: np.ndarray,
+    va: np.ndarray,
+    frames: FrameSet,
+    cfg: TrainConfig,
+) -> OodModel:
+    """The evidence the store's own frames produce when the index has not seen their stretch.
+
+    Every mapping frame (and the augmented copies of the validation frames) is searched
+    against the mapping frames without its own neighbourhood (same run, within one validation
+    block): that is how a cart frame between mapping passes, or a little off them, looks. The
+    heads' agreement is recorded on the validation frames only (the heads never saw them)."""
+    emb = retrieval_embedding(clean.astype(np.float32))
+    pos_in_run = np.zeros(len(frames), np.int64)
+    for r in np.unique(frames.run):
+        i = np.nonzero(frames.run == r)[0]
+        pos_in_run[i] = np.arange(len(i))
+    block = pos_in_run // cfg.val_block + frames.run * 7919
+
+    def search(q: np.ndarray, rows: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        best = np.empty(len(rows))
+        arg = np.empty(len(rows), np.int64)
+        for s in range(0, len(rows), 256):
+            r = rows[s : s + 256]
+            sim = q[s : s + 256] @ emb.T
+            near = (frames.run[r][:, None] == frames.run[None]) & (
+                np.abs(pos_in_run[r][:, None] - pos_in_run[None]) < cfg.val_block
+            )
+            sim[near] = -np.inf
+            arg[s : s + len(r)] = np.argmax(sim, axis=1)
+            best[s : s + len(r)] = np.max(sim, axis=1)
+        return best, arg
+
+    all_rows = np.arange(len(frames))
+    s_all, _ = search(emb, all_rows)
+    s_all = np.where(np.isfinite(s_all), s_all, 0.0)
+    sims, dis, blocks = [s_all], [], [block]
+    c = cfg.augment_copies
+    val_sets = [clean[va]] + [aug[va * c + k] for k in range(c)]
+    d_blocks = []
+    for k, feats in enumerate(val_sets):
+        f = feats.astype(np.float32)
+        s_, arg = search(retrieval_embedding(f), va)
+        d_ = np.linalg.norm(pose.predict(f).xy - frames.xy[arg], axis=1)
+        if k:
+            sims.append(np.where(np.isfinite(s_), s_, 0.0))
+            blocks.append(block[va] + k * 10**9)
+        dis.append(d_)
+        d_blocks.append(block[va] + k * 10**9)
+    model = fit_ood(np.concatenate(sims), None, np.concatenate(blocks))
+    agree = fit_ood(
+        np.concatenate([s_all[va]] * len(val_sets)), np.concatenate(dis), np.concatenate(d_blocks)
+    )
+    model.disagree_max = agree.disagree_max
+    model.stats.update({k: v for k, v in agree.stats.items() if k.startswith("disagree")})
+    return model
+
+
+def _fit_calibration(
+    out_dir: Path,
+    idx_tr: RetrievalIndex,
+    clean: np.ndarray,
+    va: np.ndarray,
+    frames: FrameSet,
+    cfg: TrainConfig,
+    extractor: FeatureExtractor,
+    progress: Progress,
+) -> dict[str, Any]:
+    """Fit the zone-confidence map on the validation blocks: each block smoothed as a short run
+    against the training frames only (the validation frames are not in its index)."""
+    from dataclasses import replace
+
+    from worker.localize.artifact import load_artifact
+    from worker.localize.calibration import fit_isotonic, reliability
+    from worker.localize.localizer import Localizer
+
+    art = replace(load_artifact(out_dir), index=idx_tr)
+    loc = Localizer(art, extractor)
+    loc.calibration = None
+    pos_in_run = np.zeros(len(frames), np.int64)
+    for r in np.unique(frames.run):
+        i = np.nonzero(frames.run == r)[0]
+        pos_in_run[i] = np.arange(len(i))
+    block = (pos_in_run // cfg.val_block + frames.run * 7919)[va]
+    dt = frames.step_seconds(1.0 / 3.0)
+    confs, hits = [], []
+    blocks = np.unique(block)
+    for k, b in enumerate(blocks):
+        rows = va[block == b]
+        if len(rows) < 2:
+            continue
+        _, obs, _ = loc.observations(clean[rows].astype(np.float32))
+        track = loc.smooth(obs, dt)
+        keep = track.zone_id >= 0
+        confs.append(track.zone_confidence[keep])
+        hits.append(track.zone_id[keep] == frames.zone[rows][keep])
+        progress("calibration", (k + 1) / len(blocks))
+    conf = np.concatenate(confs) if confs else np.zeros(0)
+    hit = np.concatenate(hits) if hits else np.zeros(0, bool)
+    cal = fit_isotonic(conf, hit)
+    if len(conf):
+        cal["val_ece_raw"] = reliability(conf, hit)[0]
+    return cal
+
+
 def train_store_model(
     store: StoreSpec,
     frames: FrameSet,
@@ -215,6 +323,7 @@ def train_store_model(
         w_ret=float(w_ret),
         zone_power=float(0.5 * np.clip((zone_acc - 0.5) / 0.45, 0.0, 1.0)),
     )
+    ood = _record_ood(pose, clean, aug, va, frames, cfg)
     index = RetrievalIndex(emb, frames.xy, frames.uv, frames.zone)
     train_s = time.perf_counter() - t0
     metrics: dict[str, Any] = {
@@ -227,13 +336,20 @@ def train_store_model(
         "feature_seconds": round(t_feat, 1),
         "val": val,
         "smoother": params.to_dict(),
+        "ood": ood.stats,
     }
     config = {
         "input_hw": list(cfg.input_hw),
         "grid_res_m": cfg.grid_res_m,
         "smoother": params.to_dict(),
         "feature_dim": FEATURE_DIM,
+        "ood": ood.to_dict(),
     }
+    save_artifact(out_dir, pose=pose, index=index, store=store, config=config, metrics=metrics)
+    cal = _fit_calibration(Path(out_dir), idx_tr, clean, va, frames, cfg, extractor, progress)
+    config["calibration"] = cal
+    metrics["calibration"] = {k: v for k, v in cal.items() if k not in ("x", "y")}
+    metrics["train_seconds"] = round(time.perf_counter() - t0, 1)
     save_artifact(out_dir, pose=pose, index=index, store=store, config=config, metrics=metrics)
     progress("done", 1.0)
     return metrics

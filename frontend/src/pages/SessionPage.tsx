@@ -6,8 +6,10 @@ import { useLoad, useStores } from "../stores";
 import { FloorPlan } from "../components/FloorPlan";
 import { ExportLinks } from "../components/ExportLinks";
 import { Empty, ErrorBox, Link, Loading, Panel, StatusBadge, fmtDate, fmtDuration, fmtNum, fmtPct } from "../components/ui";
+import { reviewReason, sessionQuality } from "./Sessions";
 
 const LIVE = new Set(["pending", "processing", "written"]);
+const UNLOCALIZED_SIGMA_M = 100; // backend/sessions/quality.py
 
 export function SessionPage({ id }: { id: string }) {
   const stores = useStores();
@@ -76,7 +78,11 @@ export function SessionPage({ id }: { id: string }) {
           <dt>Source</dt>
           <dd>{session.source.replace("_", " ")}</dd>
         </div>
+        <QualityFacts session={session} />
       </dl>
+      {session.status === "needs_review" && (
+        <NeedsReview session={session} onIncluded={(s) => setSession(s)} />
+      )}
       {session.status === "failed" && (
         <ErrorBox message={`Processing failed: ${session.error ?? "no reason was recorded"}`} />
       )}
@@ -89,6 +95,53 @@ export function SessionPage({ id }: { id: string }) {
       {session.status === "ready" && !store && stores.state !== "loading" && (
         <ErrorBox message={`The session's store “${session.store_id}” is not available.`} />
       )}
+    </div>
+  );
+}
+
+function QualityFacts({ session }: { session: Session }) {
+  const q = sessionQuality(session);
+  if (!q) return null;
+  return (
+    <div data-testid="session-quality">
+      <dt>Quality</dt>
+      <dd>
+        {q.score.toFixed(0)} / 100 · {fmtPct(q.localized_share)} of frames localized
+        {q.mean_sigma_m != null && <> · mean ±{q.mean_sigma_m.toFixed(2)} m</>}
+      </dd>
+    </div>
+  );
+}
+
+/** A session held out of analytics: why, and (for administrators) the button to include it. */
+function NeedsReview({ session, onIncluded }: { session: Session; onIncluded: (s: Session) => void }) {
+  const auth = useAuth();
+  const [busy, setBusy] = useState(false);
+  const [msg, setMsg] = useState<string | null>(null);
+  async function include() {
+    setBusy(true);
+    setMsg(null);
+    const r = await load(() =>
+      api.POST("/api/sessions/{session_id}/include", { params: { path: { session_id: session.id } } }),
+    );
+    setBusy(false);
+    if (r.state === "ok") onIncluded(r.data);
+    else setMsg(r.state === "error" ? r.message : "This server cannot include sessions.");
+  }
+  return (
+    <div class="state warning" role="alert" data-testid="needs-review">
+      <p>
+        <strong>Needs review:</strong> {reviewReason(session) ?? "this session's frames did not look like its store."} It is
+        not counted in the dashboard or exports.
+      </p>
+      {can(auth, "setup") ? (
+        <button type="button" class="primary" disabled={busy} onClick={include}>
+          Include in analytics
+        </button>
+      ) : (
+        <p class="muted small">An administrator can include it after checking the store.</p>
+      )}
+      {msg && <ErrorBox message={msg} />}
     </div>
   );
 }
@@ -132,6 +185,8 @@ function SessionBody({ session, store }: { session: Session; store: Store }) {
   const zone = zones.get(t.zone_id[k]);
   const sigma = t.position_sigma_m[k];
   const conf = t.zone_confidence[k];
+  // written by the localizer for frames that do not look like the store (zone -1, huge sigma)
+  const unlocalized = t.zone_id[k] < 0 && (sigma == null || sigma >= UNLOCALIZED_SIGMA_M);
 
   return (
     <>
@@ -187,9 +242,17 @@ function SessionBody({ session, store }: { session: Session; store: Store }) {
             </span>
           </div>
           <p class="muted small" data-testid="playback-facts">
-            Zone <strong>{zone?.name ?? "—"}</strong>
-            {conf != null && <> (confidence {fmtPct(conf)})</>} · heading {t.heading_deg[k].toFixed(0)}° ·
-            position ±{sigma != null ? `${sigma.toFixed(2)} m` : "unknown"}
+            {unlocalized ? (
+              <>
+                <strong>Not localized</strong> (this frame does not look like the store) · position unknown
+              </>
+            ) : (
+              <>
+                Zone <strong>{zone?.name ?? "—"}</strong>
+                {conf != null && <> (confidence {fmtPct(conf)})</>} · heading {t.heading_deg[k].toFixed(0)}° ·
+                position ±{sigma != null ? `${sigma.toFixed(2)} m` : "unknown"}
+              </>
+            )}
             <span class="legend-sigma"> shaded circles: position uncertainty (1σ)</span>
           </p>
         </Panel>

@@ -6,7 +6,7 @@ import { useLoad, useStores } from "../stores";
 import { Empty, ErrorBox, Link, Loading, StatusBadge, fmtDate, fmtDuration, fmtNum } from "../components/ui";
 
 const PAGE = 50;
-const STATUSES = ["", "pending", "processing", "written", "ready", "failed"];
+const STATUSES = ["", "pending", "processing", "written", "ready", "needs_review", "failed"];
 const SOURCES = ["", "localized", "simulated", "ground_truth"];
 
 export function SessionsPage() {
@@ -115,6 +115,9 @@ export function SessionsPage() {
                   <th scope="col" class="num">Duration</th>
                   <th scope="col" class="num">Distance</th>
                   <th scope="col">Source</th>
+                  <th scope="col" class="num" title="Share of frames localized, discounted by position uncertainty">
+                    Quality
+                  </th>
                 </tr>
               </thead>
               <tbody>
@@ -126,12 +129,18 @@ export function SessionsPage() {
                     <td>
                       <StatusBadge status={s.status} />
                       {s.status === "failed" && s.error && <div class="error-text small">{s.error}</div>}
+                      {s.status === "needs_review" && reviewReason(s) && (
+                        <div class="warning-text small">{reviewReason(s)}</div>
+                      )}
                     </td>
                     <td>{storeName(s.store_id)}</td>
                     <td>{fmtDate(s.start_ts)}</td>
                     <td class="num">{fmtDuration(s.duration_s)}</td>
                     <td class="num">{fmtNum(s.distance_m, 0, " m")}</td>
                     <td>{s.source.replace("_", " ")}</td>
+                    <td class="num" data-testid="session-quality">
+                      <QualityCell session={s} />
+                    </td>
                   </tr>
                 ))}
               </tbody>
@@ -155,5 +164,36 @@ export function SessionsPage() {
         </>
       )}
     </div>
+  );
+}
+
+export type Quality = {
+  frames: number;
+  unlocalized_frames: number;
+  localized_share: number;
+  mean_sigma_m: number | null;
+  mean_zone_confidence: number | null;
+  score: number;
+};
+
+/** The quality figures the API stores in a localized session's summary, if any. */
+export function sessionQuality(s: Session): Quality | null {
+  const q = (s.summary as Record<string, unknown> | null)?.quality;
+  return q && typeof q === "object" ? (q as Quality) : null;
+}
+
+export function reviewReason(s: Session): string | null {
+  const r = (s.summary as Record<string, unknown> | null)?.review_reason;
+  return typeof r === "string" ? r : null;
+}
+
+function QualityCell({ session }: { session: Session }) {
+  const q = sessionQuality(session);
+  if (!q) return <span class="muted">—</span>;
+  const sigma = q.mean_sigma_m != null ? `, mean ±${q.mean_sigma_m.toFixed(2)} m` : "";
+  return (
+    <span title={`${Math.round(100 * q.localized_share)} % of frames localized${sigma}`}>
+      {q.score.toFixed(0)}
+    </span>
   );
 }

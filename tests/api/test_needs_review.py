@@ -1,0 +1,135 @@
+"""A localized session whose frames mostly do not look like the store is held for review.
+
+It is not counted in analytics and says why; an administrator includes it (and only an
+administrator can); a session the localizer placed well is ready, with its quality score.
+"""
+
+from __future__ import annotations
+
+import time
+from datetime import UTC, datetime
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+from fastapi.testclient import TestClient
+
+from backend.core.settings import Settings
+from backend.db.session import session_scope
+from backend.sessions.models import CartSession, SessionStatus
+from backend.sessions.quality import UNLOCALIZED_SIGMA_M
+from backend.trajectories.schema import POINT_SCHEMA, write_parquet_atomic
+from tests.accounts.helpers import STORE_ID, admin_bearer, api, bearer, make_store, make_users
+
+START = datetime(2026, 3, 2, 9, 0, tzinfo=UTC)
+
+
+def _localized(settings: Settings, sid: str, n: int, unlocalized: int) -> None:
+    """A written localized session of n frames whose last `unlocalized` frames were not placed."""
+    t = np.arange(n) / 3.0
+    zone = (np.linspace(1, 9, n) >= 5).astype(np.int16)
+    sigma = np.full(n, 0.4, np.float32)
+    conf = np.full(n, 0.9, np.float32)
+    zone[n - unlocalized :] = -1
+    sigma[n - unlocalized :] = UNLOCALIZED_SIGMA_M
+    conf[n - unlocalized :] = 0.0
+    table = pa.table(
+        {
+            "session_id": [sid] * n,
+            "store_id": [STORE_ID] * n,
+            "frame_index": np.arange(n, dtype=np.int32),
+            "t": t,
+            "ts": pa.array([START.timestamp() * 1e6 + s * 1e6 for s in t], pa.int64()).cast(
+                pa.timestamp("us", tz="UTC")
+            ),
+            "x": np.linspace(1, 9, n, dtype=np.float32),
+            "y": np.full(n, 4, np.float32),
+            "u": np.ones(n, np.float32),
+            "v": np.zeros(n, np.float32),
+            "heading_deg": np.zeros(n, np.float32),
+            "zone_id": zone,
+            "zone_confidence": conf,
+            "position_sigma_m": sigma,
+            "source": ["localized"] * n,
+        }
+    ).cast(POINT_SCHEMA)
+    path = write_parquet_atomic(table, settings.trajectories_dir / f"{sid}.parquet")
+    with session_scope(settings.sqlalchemy_url) as db:
+        db.add(
+            CartSession(
+                id=sid,
+                store_id=STORE_ID,
+                source="localized",
+                status=SessionStatus.written.value,
+                start_ts=START,
+                duration_s=float(t[-1]),
+                frames=n,
+                trajectory_path=str(path.relative_to(settings.data_dir)),
+            )
+        )
+
+
+def _wait_status(client: TestClient, sid: str, headers: dict[str, str]) -> dict[str, Any]:
+    deadline = time.monotonic() + 30
+    while True:
+        s = client.get(f"/api/sessions/{sid}", headers=headers).json()
+        if s["status"] != "written" or time.monotonic() > deadline:
+            return s  # type: ignore[no-any-return]
+        time.sleep(0.1)
+
+
+def _sessions_in_analytics(client: TestClient, headers: dict[str, str]) -> int:
+    r = client.get(
+        "/api/analytics/dwell",
+        params={"store_id": STORE_ID, "source": "localized"},
+        headers=headers,
+    )
+    assert r.status_code == 200, r.text
+    return int(r.json()["sessions"])
+
+
+def test_a_session_that_does_not_look_like_the_store_waits_for_an_admin(
+    settings: Settings,
+) -> None:
+    make_users(settings)
+    make_store(settings)
+    _localized(settings, "good-run", 100, 0)
+    _localized(settings, "wrong-store", 100, 82)
+    with api(settings) as client:
+        admin = admin_bearer(client)
+        manager = bearer(client, admin, "manager")
+        good = _wait_status(client, "good-run", admin)
+        held = _wait_status(client, "wrong-store", admin)
+
+        assert good["status"] == "ready"
+        q = good["summary"]["quality"]
+        assert q["localized_share"] == 1.0 and q["mean_sigma_m"] == np.float32(0.4)
+        assert q["score"] == 100.0 and good["summary"]["review_reason"] is None
+
+        assert held["status"] == "needs_review", held
+        reason = held["summary"]["review_reason"]
+        assert reason.startswith(
+            "82 % of frames do not look like this store: is it the right store?"
+        )
+        assert held["summary"]["quality"]["unlocalized_frames"] == 82
+        assert held["ingested_at"] is None
+        # held out of analytics: only the good session counts
+        assert _sessions_in_analytics(client, manager) == 1
+        assert client.get("/api/sessions/wrong-store/trajectory", headers=admin).status_code == 409
+        listed = client.get(
+            "/api/sessions", params={"status": "needs_review"}, headers=manager
+        ).json()
+        assert [s["id"] for s in listed] == ["wrong-store"]
+
+        # a manager cannot include it; an admin can, once
+        r = client.post("/api/sessions/wrong-store/include", headers=manager)
+        assert r.status_code == 403, r.text
+        r = client.post("/api/sessions/wrong-store/include", headers=admin)
+        assert r.status_code == 200, r.text
+        assert r.json()["status"] == "ready" and r.json()["summary"]["included_by"] == "admin"
+        assert _sessions_in_analytics(client, manager) == 2
+        traj = client.get("/api/sessions/wrong-store/trajectory", headers=admin).json()
+        assert traj["n"] == 100 and traj["zone_id"].count(-1) == 82
+        again = client.post("/api/sessions/wrong-store/include", headers=admin)
+        assert again.status_code == 409 and "not waiting for review" in again.json()["detail"]
+        assert client.post("/api/sessions/nope/include", headers=admin).status_code == 404

@@ -1,0 +1,166 @@
+"""Does a frame look like this store? Per-frame evidence against the store's own frames.
+
+Two signals per frame, both cheap by-products of localization:
+
+- `sim`: the best cosine similarity of the frame's embedding to the retrieval index (the store's
+  mapping frames). A frame of this store is always close to some mapping frame; colour bars,
+  noise, a black or covered lens and another store are not.
+- `disagree`: the distance (m) between the PoseNet position and the best retrieval match. On the
+  store's own frames the two heads agree to about a metre; on a frame they have never seen each
+  answers something different.
+
+Both are taken as a running median over a short window (a few frames): one odd frame of the
+store (a person walking by) is not a foreign stretch, and a foreign stretch is many frames long.
+
+At training the same statistics are recorded on the held-out validation blocks (frames the heads
+and the index never saw, searched against the training frames only), and the thresholds come
+from their distribution: a frame is out of store when its windowed similarity is below what the
+store's own held-out frames produce (their 0.1 % quantile, less a margin), or when it is only
+moderately similar and the heads disagree far more than they ever do on the store's frames.
+"""
+
+from __future__ import annotations
+
+import logging
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+log = logging.getLogger("egocart.localize")
+
+WINDOW = 5  # frames (1.7 s at 3 fps)
+SIM_QUANTILE = 0.001
+SIM_MARGIN = 0.02
+SOFT_QUANTILE = 0.05
+DISAGREE_QUANTILE = 0.999
+DISAGREE_FACTOR = 1.5
+# Flagged stretches up to this long are bridged by the smoother; longer ones are unlocalized.
+BRIDGE_SECONDS = 2.0
+
+
+def running_median(x: np.ndarray, window: int = WINDOW) -> np.ndarray:
+    """Centred running median (the window shrinks at the ends)."""
+    x = np.asarray(x, np.float64)
+    n = len(x)
+    if n == 0 or window <= 1:
+        return x.copy()
+    h = window // 2
+    pad = np.pad(x, (h, h), mode="edge")
+    win = np.lib.stride_tricks.sliding_window_view(pad, 2 * h + 1)
+    return np.asarray(np.median(win, axis=1))
+
+
+def frame_evidence(
+    reg_xy: np.ndarray, cand_xy: np.ndarray, cand_sim: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """(best similarity, PoseNet-to-retrieval distance in m) per frame."""
+    sim = np.asarray(cand_sim, np.float64)[:, 0]
+    disagree = np.linalg.norm(np.asarray(reg_xy) - np.asarray(cand_xy)[:, 0], axis=1)
+    return sim, disagree
+
+
+@dataclass
+class OodModel:
+    """Thresholds on the windowed evidence, fitted on the store's own held-out frames."""
+
+    sim_floor: float  # below: out of store whatever the heads say
+    sim_soft: float  # below this and heads disagreeing: out of store
+    disagree_max: float | None  # m; None when the heads' agreement was not recorded
+    window: int = WINDOW
+    source: str = "training"  # or "index fallback" (old models)
+    stats: dict[str, Any] = field(default_factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict[str, Any]) -> OodModel:
+        return cls(**d)
+
+    def flags(self, sim: np.ndarray, disagree: np.ndarray | None) -> np.ndarray:
+        """True for frames that do not look like this store."""
+        ws = running_median(sim, self.window)
+        out = ws < self.sim_floor
+        if disagree is not None and self.disagree_max is not None:
+            wd = running_median(disagree, self.window)
+            out |= (ws < self.sim_soft) & (wd > self.disagree_max)
+        return np.asarray(out, bool)
+
+
+def _blocks_windowed(x: np.ndarray, block: np.ndarray, window: int) -> np.ndarray:
+    """Running median inside each block of consecutive frames (blocks are not joined)."""
+    out = np.empty(len(x))
+    for b in np.unique(block):
+        i = np.nonzero(block == b)[0]
+        out[i] = running_median(x[i], window)
+    return out
+
+
+def fit_ood(
+    sim: np.ndarray,
+    disagree: np.ndarray | None,
+    block: np.ndarray,
+    *,
+    source: str = "training",
+    window: int = WINDOW,
+) -> OodModel:
+    """Thresholds from held-out frames of the store (`block`: which contiguous block each is in)."""
+    ws = _blocks_windowed(np.asarray(sim, np.float64), np.asarray(block), window)
+    q = {f"sim_q{p:g}": float(np.quantile(ws, p / 100)) for p in (0.1, 1, 5, 50)}
+    stats: dict[str, Any] = {"frames": len(ws), **q}
+    dmax = None
+    if disagree is not None:
+        wd = _blocks_windowed(np.asarray(disagree, np.float64), np.asarray(block), window)
+        stats.update(
+            {f"disagree_q{p:g}": float(np.quantile(wd, p / 100)) for p in (50, 95, 99, 99.9)}
+        )
+        dmax = float(DISAGREE_FACTOR * np.quantile(wd, DISAGREE_QUANTILE))
+    return OodModel(
+        sim_floor=float(np.quantile(ws, SIM_QUANTILE)) - SIM_MARGIN,
+        sim_soft=float(np.quantile(ws, SOFT_QUANTILE)),
+        disagree_max=dmax,
+        window=window,
+        source=source,
+        stats=stats,
+    )
+
+
+def fit_ood_from_index(emb: np.ndarray, block: int = 30, max_rows: int = 4000) -> OodModel:
+    """Fallback for models trained before the evidence was recorded: each index frame searched
+    against the index without its own stretch of `block` neighbouring rows (rows are stored in
+    run order, so that approximates a held-out block). Similarity only: the heads' agreement
+    needs raw features, which the index does not keep."""
+    emb = np.asarray(emb, np.float32)
+    m = len(emb)
+    rows = np.arange(m) if m <= max_rows else np.linspace(0, m - 1, max_rows).astype(np.int64)
+    best = np.empty(len(rows))
+    for s in range(0, len(rows), 256):
+        r = rows[s : s + 256]
+        sim = emb[r] @ emb.T
+        near = np.abs(r[:, None] - np.arange(m)[None]) < block
+        sim[near] = -np.inf
+        best[s : s + len(r)] = sim.max(axis=1) if m > 2 * block else 0.0
+    log.warning(
+        "this model has no recorded out-of-store evidence (trained before it was recorded): "
+        "thresholds estimated from its retrieval index, similarity only; retrain to record them"
+    )
+    return fit_ood(best, None, rows // block, source="index fallback")
+
+
+def long_runs(flags: np.ndarray, min_len: int) -> np.ndarray:
+    """The flagged frames that belong to a run of at least min_len consecutive flagged frames."""
+    flags = np.asarray(flags, bool)
+    out = np.zeros(len(flags), bool)
+    i, n = 0, len(flags)
+    while i < n:
+        if not flags[i]:
+            i += 1
+            continue
+        j = i
+        while j < n and flags[j]:
+            j += 1
+        if j - i >= min_len:
+            out[i:j] = True
+        i = j
+    return out
