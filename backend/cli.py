@@ -30,6 +30,10 @@ BENCHES: dict[str, tuple[str, str]] = {
         "worker.localize.bench:bench_localization",
         "Thesis-style localization table (Table 6.2) per condition.",
     ),
+    "calibration": (
+        "worker.localize.bench:bench_calibration",
+        "Zone-confidence calibration (ECE) on held-out runs; writes the reliability diagram.",
+    ),
     "analytics": ("backend.analytics.bench:bench_analytics", "Analytics latency vs pandas."),
     "load": ("backend.loadtest.bench:bench_load", "Concurrent dashboard users and uploads."),
 }

@@ -507,3 +507,158 @@ def bench_localization(
         json_out.parent.mkdir(parents=True, exist_ok=True)
         json_out.write_text(json.dumps(result, indent=2) + "\n")
         console.print(f"table written to {json_out}")
+
+
+def collect_confidence(
+    loc: Any, data: Path, conditions: list[str], n_sessions: int, sample_fps: float
+) -> dict[str, np.ndarray]:
+    """Raw (uncalibrated) zone confidence and zone correctness of every localized frame of the
+    held-out test runs of `conditions` and of up to n_sessions demo sessions."""
+    import pyarrow.parquet as pq
+
+    from backend.sessions.quality import unlocalized_mask
+    from worker.localize.dataset import load_egocart_split
+    from worker.localize.video import decode_sampled
+
+    saved, loc.calibration = loc.calibration, None
+    conf: list[np.ndarray] = []
+    hit: list[np.ndarray] = []
+    try:
+        for cond in conditions:
+            split = _split_for(data, cond)
+            if split is None:
+                continue
+            fr = load_egocart_split(split, len(loc.art.store.zones))
+            feats = loc.features([fr.image(i) for i in range(len(fr))])
+            dt = fr.step_seconds(1.0 / sample_fps)
+            for r in np.unique(fr.run):
+                sel = np.nonzero(fr.run == r)[0]
+                _, obs, _ = loc.observations(feats[sel])
+                tr = loc.smooth(obs, dt)
+                keep = ~unlocalized_mask(tr.zone_id, tr.position_sigma_m)
+                conf.append(tr.zone_confidence[keep])
+                hit.append(tr.zone_id[keep] == fr.zone[sel][keep])
+        sdir = data / "sessions"
+        sessions = sorted(p for p in sdir.iterdir() if p.is_dir()) if sdir.is_dir() else []
+        for sess in sessions[:n_sessions]:
+            video = next(
+                (sess / n for n in ("video.mp4", "video.webm") if (sess / n).exists()), None
+            )
+            if video is None or not (sess / "trajectory.parquet").exists():
+                continue
+            dec = decode_sampled(video, sample_fps, loc.art.input_hw)
+            _, obs, _ = loc.observations(loc.features(dec.frames))
+            tr = loc.smooth(obs, 1.0 / sample_fps)
+            gt = pq.read_table(sess / "trajectory.parquet").to_pandas()
+            gi = np.clip(np.searchsorted(gt["t"].to_numpy(), dec.t), 0, len(gt) - 1)
+            keep = ~unlocalized_mask(tr.zone_id, tr.position_sigma_m)
+            conf.append(tr.zone_confidence[keep])
+            hit.append(tr.zone_id[keep] == gt["zone_id"].to_numpy()[gi][keep])
+    finally:
+        loc.calibration = saved
+    return {
+        "conf": np.concatenate(conf) if conf else np.zeros(0),
+        "correct": np.concatenate(hit) if hit else np.zeros(0, bool),
+    }
+
+
+@click.command("calibration")
+@click.option(
+    "--data",
+    type=click.Path(path_type=Path, file_okay=False, exists=True),
+    required=True,
+    help="Demo-store / EgoCart folder (its test runs and sessions are the held-out data).",
+)
+@click.option(
+    "--model",
+    "model_dir",
+    type=click.Path(path_type=Path, file_okay=False),
+    help="Model directory (default: DIR/model).",
+)
+@click.option(
+    "--png",
+    type=click.Path(path_type=Path, dir_okay=False),
+    help="Write the reliability diagram here (e.g. docs/images/reliability.png).",
+)
+@click.option("--json", "json_out", type=click.Path(path_type=Path, dir_okay=False))
+@click.option("--conditions", default="nominal", show_default=True)
+@click.option("--sessions", "n_sessions", default=5, show_default=True, type=int)
+@click.option("--sample-fps", default=3.0, show_default=True, type=float)
+@click.option("--bins", default=10, show_default=True, type=int)
+def bench_calibration(
+    data: Path,
+    model_dir: Path | None,
+    png: Path | None,
+    json_out: Path | None,
+    conditions: str,
+    n_sessions: int,
+    sample_fps: float,
+    bins: int,
+) -> None:
+    """Expected calibration error of the zone confidence on held-out runs and sessions, raw
+    (the smoother's posterior) and calibrated (the map fitted on validation blocks at training,
+    never on these frames), with the reliability diagram."""
+    from rich.console import Console
+    from rich.progress import Progress
+    from rich.table import Table
+
+    from worker.localize.calibration import apply_calibration, reliability, reliability_png
+    from worker.localize.errors import LocalizationError
+    from worker.localize.pipeline import get_localizer
+
+    console = Console(width=max(Console().width, 100))
+    model_dir = model_dir or data / "model"
+    try:
+        loc = get_localizer(model_dir)
+    except LocalizationError as exc:
+        raise click.ClickException(str(exc)) from exc
+    conds = [c.strip() for c in conditions.split(",") if c.strip()]
+    with Progress(console=console, transient=True) as bar:
+        task = bar.add_task("held-out runs and sessions", total=None)
+        got = collect_confidence(loc, data, conds, n_sessions, sample_fps)
+        bar.update(task, completed=1, total=1)
+    if not len(got["conf"]):
+        raise click.ClickException(f"no held-out frames with ground truth under {data}")
+    raw = got["conf"]
+    cal = apply_calibration(loc.calibration, raw)
+    ece_raw, bins_raw = reliability(raw, got["correct"], bins)
+    ece_cal, bins_cal = reliability(cal, got["correct"], bins)
+    method = (loc.calibration or {}).get("method", "none")
+    tab = Table(title=f"zone confidence on {len(raw)} held-out frames ({method} calibration)")
+    for col in ("bin", "frames", "mean confidence", "zone accuracy"):
+        tab.add_column(col, justify="right")
+    for b in bins_cal:
+        tab.add_row(
+            f"{b['lo']:.1f}-{b['hi']:.1f}", str(b["n"]), f"{b['conf']:.3f}", f"{b['acc']:.3f}"
+        )
+    console.print(tab)
+    acc = float(np.mean(got["correct"]))
+    console.print(
+        f"ECE raw {ece_raw:.3f}, calibrated {ece_cal:.3f} (target ≤ 0.05); zone accuracy "
+        f"{100 * acc:.1f}%, mean confidence raw {raw.mean():.3f}, calibrated {cal.mean():.3f}"
+    )
+    result = {
+        "model": str(model_dir),
+        "data": str(data),
+        "frames": len(raw),
+        "calibration": method,
+        "calibration_fit_frames": (loc.calibration or {}).get("frames"),
+        "ece_raw": ece_raw,
+        "ece_calibrated": ece_cal,
+        "zone_accuracy": acc,
+        "bins_raw": bins_raw,
+        "bins_calibrated": bins_cal,
+    }
+    if png:
+        reliability_png(
+            png,
+            {
+                f"raw posterior (ECE {ece_raw:.3f})": bins_raw,
+                f"calibrated (ECE {ece_cal:.3f})": bins_cal,
+            },
+            f"Zone confidence vs accuracy, {len(raw)} held-out frames",
+        )
+        console.print(f"reliability diagram written to {png}")
+    if json_out:
+        json_out.parent.mkdir(parents=True, exist_ok=True)
+        json_out.write_text(json.dumps(result, indent=2) + "\n")

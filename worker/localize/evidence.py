@@ -148,8 +148,11 @@ def fit_ood_from_index(emb: np.ndarray, block: int = 30, max_rows: int = 4000) -
     return fit_ood(best, None, rows // block, source="index fallback")
 
 
-def long_runs(flags: np.ndarray, min_len: int) -> np.ndarray:
-    """The flagged frames that belong to a run of at least min_len consecutive flagged frames."""
+def long_runs(flags: np.ndarray, min_len: int, edges: bool = True) -> np.ndarray:
+    """The flagged frames that belong to a run of at least min_len consecutive flagged frames.
+
+    With edges=True a run at the start or the end of the sequence counts whatever its length:
+    it is not a gap between localized frames, so there is nothing to bridge it with."""
     flags = np.asarray(flags, bool)
     out = np.zeros(len(flags), bool)
     i, n = 0, len(flags)
@@ -160,7 +163,7 @@ def long_runs(flags: np.ndarray, min_len: int) -> np.ndarray:
         j = i
         while j < n and flags[j]:
             j += 1
-        if j - i >= min_len:
+        if j - i >= min_len or (edges and (i == 0 or j == n)):
             out[i:j] = True
         i = j
     return out

@@ -1,0 +1,138 @@
+"""A video that is not of the store never becomes a confident session.
+
+A broadcast test clip (colour bars, made here with OpenCV) and a cart video rendered in another
+store layout both end "needs review" with the sentence a person reads; the store's own demo
+session stays ready with almost every frame localized; a covered lens for a stretch inside a
+session is written unlocalized, not as a zone. Uses the tiny demo store's cached model.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+from pathlib import Path
+
+import cv2
+import numpy as np
+import pyarrow as pa
+import pytest
+
+from backend.sessions.quality import quality, review_reason, unlocalized_mask
+from backend.stores.spec import StoreSpec
+from tests.browser.stack import demo_model_dir, demo_store_dir
+
+pytestmark = pytest.mark.slow
+pytest.importorskip("worker.sim.render", reason="the demo-store generator is not in this tree")
+
+
+@pytest.fixture(scope="module")
+def tiny() -> tuple[Path, Path]:
+    store = demo_store_dir()
+    model = demo_model_dir(store)
+    assert model is not None, "the tiny store's model failed to train"
+    return store, model
+
+
+def _write(path: Path, frames: list[np.ndarray], fps: float = 3.0) -> Path:
+    h, w = frames[0].shape[:2]
+    out = cv2.VideoWriter(str(path), cv2.VideoWriter.fourcc(*"mp4v"), fps, (w, h))
+    assert out.isOpened()
+    for f in frames:
+        out.write(cv2.cvtColor(f, cv2.COLOR_RGB2BGR))
+    out.release()
+    return path
+
+
+def _localize(video: Path, model: Path) -> pa.Table:
+    from worker.localize.pipeline import localize_video
+
+    store = StoreSpec.load(model / "store.json")
+    return localize_video(
+        video, store=store, model_dir=model, sample_fps=3.0, progress=lambda p, s: None
+    )
+
+
+def _verdict(table: pa.Table) -> tuple[dict[str, object], str | None]:
+    q = quality(
+        table.column("zone_id").to_numpy(),
+        table.column("position_sigma_m").to_numpy(),
+        table.column("zone_confidence").to_numpy(),
+    )
+    return q, review_reason(q)
+
+
+def _session_video(store: Path) -> Path:
+    sess = sorted(p for p in (store / "sessions").iterdir() if p.is_dir())[0]
+    return next(sess / n for n in ("video.mp4", "video.webm") if (sess / n).exists())
+
+
+def test_colour_bars_and_another_layout_end_needing_review(
+    tiny: tuple[Path, Path], tmp_path: Path
+) -> None:
+    from worker.localize.foreign import colour_bars, other_layout_frames
+
+    _, model = tiny
+    for name, frames in (
+        ("colour bars", colour_bars(45, 320, 240)),  # 15 s test clip
+        ("another layout", other_layout_frames(45, 320, 240)),
+    ):
+        table = _localize(_write(tmp_path / "clip.mp4", frames), model)
+        q, reason = _verdict(table)
+        assert reason is not None, (name, q)
+        assert "of frames do not look like this store: is it the right store?" in reason
+        # the frames it does write have no zone and say their position is unknown
+        un = unlocalized_mask(
+            table.column("zone_id").to_numpy(), table.column("position_sigma_m").to_numpy()
+        )
+        assert (table.column("zone_confidence").to_numpy()[un] == 0).all()
+        if name == "colour bars":
+            assert un.all(), q
+
+
+def test_the_stores_own_session_is_ready_and_a_covered_lens_is_unlocalized(
+    tiny: tuple[Path, Path],
+) -> None:
+    from worker.localize.foreign import covered_lens
+    from worker.localize.pipeline import get_localizer
+    from worker.localize.video import decode_sampled
+
+    store, model = tiny
+    video = _session_video(store)
+    q, reason = _verdict(_localize(video, model))
+    assert reason is None, q
+    assert q["unlocalized_frames"] / q["frames"] < 0.01, q
+
+    loc = get_localizer(model)
+    frames = list(decode_sampled(video, 3.0, loc.art.input_hw).frames)
+    a, b = len(frames) // 3, len(frames) // 3 + 30  # a hand over the lens for 10 s
+    frames[a:b] = covered_lens(frames[a:b])
+    _, obs, _ = loc.observations(loc.features(frames))
+    track = loc.smooth(obs, 1 / 3)
+    un = unlocalized_mask(track.zone_id, track.position_sigma_m)
+    assert un[a + 3 : b - 3].all(), "the covered stretch is written unlocalized"
+    outside = np.r_[un[: a - 3], un[b + 3 :]]
+    assert outside.mean() < 0.01
+    assert (track.zone_id[~un] >= 0).all()
+
+
+def test_a_model_trained_before_the_evidence_was_recorded_still_loads(
+    tiny: tuple[Path, Path], tmp_path: Path, caplog: pytest.LogCaptureFixture
+) -> None:
+    from worker.localize.artifact import load_artifact
+    from worker.localize.foreign import colour_bars
+    from worker.localize.localizer import Localizer
+
+    _, model = tiny
+    old = tmp_path / "old-model"
+    shutil.copytree(model, old)
+    cfg = json.loads((old / "config.json").read_text())
+    cfg.pop("ood")
+    cfg.pop("calibration", None)
+    (old / "config.json").write_text(json.dumps(cfg))
+    art = load_artifact(old)
+    with caplog.at_level("WARNING", logger="egocart.localize"):
+        ood = art.ood
+    assert ood.source == "index fallback" and "retrain to record them" in caplog.text
+    loc = Localizer(art)
+    _, obs, _ = loc.observations(loc.features(colour_bars(20, 160, 120)))
+    assert loc.out_of_store(obs).all()
