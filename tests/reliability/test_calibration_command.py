@@ -22,9 +22,10 @@ def test_calibration_bench_reports_ece_and_draws_the_diagram(tmp_path: Path) -> 
     model_dir = demo_model_dir(store_dir)
     assert model_dir is not None, "the tiny store's model failed to train"
     png, out = tmp_path / "reliability.png", tmp_path / "calibration.json"
+    args = ["bench", "calibration", "--data", str(store_dir), "--model", str(model_dir)]
+    args += ["--png", str(png), "--json", str(out), "--sessions", "1"]
     run = subprocess.run(
-        [sys.executable, "-m", "backend.cli", "bench", "calibration", "--data", str(store_dir)]
-        + ["--model", str(model_dir), "--png", str(png), "--json", str(out), "--sessions", "1"],
+        [sys.executable, "-m", "backend.cli", *args],
         env={**os.environ, "COLUMNS": "120", "EGOCART_DATA_DIR": str(tmp_path / "data")},
         cwd=REPO,
         capture_output=True,
