@@ -32,6 +32,10 @@ BENCHES: dict[str, tuple[str, str]] = {
     ),
     "analytics": ("backend.analytics.bench:bench_analytics", "Analytics latency vs pandas."),
     "load": ("backend.loadtest.bench:bench_load", "Concurrent dashboard users and uploads."),
+    "throughput": (
+        "worker.throughput:bench_throughput",
+        "Localize-job wall time per video minute, per stage, idle and beside a CPU hog.",
+    ),
 }
 
 

@@ -1,0 +1,384 @@
+"""`egocart bench throughput`: the real localize job, timed per stage, idle and beside a CPU hog.
+
+Each demo session video is re-encoded at the asked sizes (MPEG-4, the source's frame rate,
+optionally cut to --seconds), registered in a scratch data dir exactly as an upload is, and
+run through `worker.jobs.localize.run` (probe, model load, the one decode pass with playback
+frames and face blurring, inference, smoothing, Parquet hand-off, DB writes), in this process:
+the child's interpreter start and `import torch` (a few seconds a job) are not in these figures;
+--slots measures them too. The same videos run twice in the
+same process: idle, then with a hog of one spinning process per core at normal priority. The
+report is wall seconds per video minute, per stage, the real-time factor, and hog / idle.
+With --slots, the same videos also go through real worker processes (`egocart worker
+--concurrency N`), and the report compares total throughput per slot count.
+"""
+
+from __future__ import annotations
+
+import itertools
+import json
+import multiprocessing as mp
+import os
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import click
+import cv2
+
+STAGES = ("probe", "decode", "face blur", "infer", "smooth", "write")
+
+
+@dataclass
+class JobTiming:
+    video: str
+    size: str
+    video_s: float
+    wall_s: float
+    stages: dict[str, float] = field(default_factory=dict)
+
+    @property
+    def per_minute(self) -> float:
+        return self.wall_s / (self.video_s / 60.0)
+
+
+def reencode(src: Path, dest: Path, size: tuple[int, int], seconds: float) -> float:
+    """Write `src` at `size` (MPEG-4, same fps), cut to `seconds` if > 0; returns its duration."""
+    cap = cv2.VideoCapture(str(src))
+    fps = float(cap.get(cv2.CAP_PROP_FPS) or 0.0)
+    if fps <= 0:
+        raise click.ClickException(f"{src}: no frame rate")
+    writer = cv2.VideoWriter(str(dest), cv2.VideoWriter.fourcc(*"mp4v"), fps, size)
+    n = 0
+    limit = int(seconds * fps) if seconds > 0 else None
+    try:
+        while limit is None or n < limit:
+            ok, frame = cap.read()
+            if not ok:
+                break
+            if (frame.shape[1], frame.shape[0]) != size:
+                frame = cv2.resize(frame, size, interpolation=cv2.INTER_LINEAR)
+            writer.write(frame)
+            n += 1
+    finally:
+        cap.release()
+        writer.release()
+    if n == 0:
+        raise click.ClickException(f"{src}: no frame decoded")
+    return n / fps
+
+
+def _spin() -> None:
+    while True:
+        pass
+
+
+@contextmanager
+def cpu_hog(processes: int) -> Iterator[list[int]]:
+    """`processes` busy-looping processes at normal priority while the block runs."""
+    ctx = mp.get_context("spawn")
+    procs = [ctx.Process(target=_spin, daemon=True) for _ in range(processes)]
+    for p in procs:
+        p.start()
+    try:
+        yield [p.pid for p in procs if p.pid is not None]
+    finally:
+        for p in procs:
+            p.terminate()
+        for p in procs:
+            p.join(timeout=10)
+
+
+def _scratch(root: Path, store_dir: Path, model_dir: Path, name: str):  # type: ignore[no-untyped-def]
+    from backend.core.settings import Settings
+    from backend.db.migrate import upgrade
+    from backend.db.session import session_scope
+    from backend.modelversions.service import register_model_version
+    from backend.stores.service import register_store_dir
+
+    settings = Settings(data_dir=root / name, database_url="", keep_raw_videos_days=1.0)
+    settings.ensure_dirs()
+    upgrade(settings.sqlalchemy_url)
+    metrics_file = model_dir / "metrics.json"
+    metrics = json.loads(metrics_file.read_text()) if metrics_file.is_file() else {}
+    with session_scope(settings.sqlalchemy_url) as db:
+        store = register_store_dir(db, source_dir=store_dir, stores_root=settings.stores_dir)
+        slug = store.id
+    with session_scope(settings.sqlalchemy_url) as db:
+        register_model_version(db, store_id=slug, path=str(model_dir), metrics=metrics)
+    return settings, slug
+
+
+def _enqueue(settings, slug: str, videos: list[Path]) -> None:  # type: ignore[no-untyped-def]
+    from backend.db.session import session_scope
+    from backend.videos.service import accept_local_file
+
+    for v in videos:
+        with session_scope(settings.sqlalchemy_url) as db:
+            accept_local_file(db, settings=settings, path=v, store_id=slug, recorded_at=None)
+
+
+def run_jobs_in_process(
+    settings, slug: str, videos: list[tuple[Path, str, float]]
+) -> list[JobTiming]:  # type: ignore[no-untyped-def]
+    """Run the localize job function on each video; stage times from its progress reports."""
+    import worker.jobs.localize as job_mod
+    from backend.jobs.queue import JobQueue
+    from worker.jobs.context import JobContext
+    from worker.localize.pipeline import _cached_localizer
+    from worker.video.thumbnails import PlaybackWriter
+
+    blur_s = [0.0]
+
+    class TimedWriter(PlaybackWriter):
+        def commit(self) -> dict[str, int]:
+            blur_s[0] = self.seconds
+            return super().commit()
+
+    class TimedContext(JobContext):
+        marks: list[tuple[str, float]]
+
+        def progress(self, percent: float, stage: str, *, force: bool = False) -> None:
+            if not self.marks or self.marks[-1][0] != stage:
+                self.marks.append((stage, time.perf_counter()))
+            super().progress(percent, stage, force=force)
+
+    _enqueue(settings, slug, [v for v, _, _ in videos])
+    queue = JobQueue(settings.sqlalchemy_url, lease_seconds=settings.job_lease_seconds)
+    out: list[JobTiming] = []
+    saved = job_mod.PlaybackWriter
+    job_mod.PlaybackWriter = TimedWriter  # type: ignore[misc]
+    try:
+        for path, size, video_s in videos:
+            job = queue.claim("bench")
+            if job is None:
+                raise click.ClickException("the bench's upload made no localize job")
+            ctx = TimedContext(job=job, worker_id="bench", settings=settings, queue=queue)
+            ctx.marks = []
+            blur_s[0] = 0.0
+            _cached_localizer.cache_clear()  # each job child loads the model: so does each run
+            t0 = time.perf_counter()
+            job_mod.run(ctx)
+            end = time.perf_counter()
+            queue.succeed(job.id, "bench")
+            stages: dict[str, float] = {}
+            marks = [*ctx.marks, ("end", end)]
+            for (stage, a), (_, b) in itertools.pairwise(marks):
+                key = "write" if stage in ("frames", "write") else stage
+                stages[key] = stages.get(key, 0.0) + (b - a)
+            stages["probe"] = stages.get("probe", 0.0) + (marks[0][1] - t0)
+            # Face blurring runs inside the decode pass; split it out of "decode".
+            stages["face blur"] = blur_s[0]
+            stages["decode"] = max(0.0, stages.get("decode", 0.0) - blur_s[0])
+            out.append(JobTiming(path.name, size, video_s, end - t0, stages))
+    finally:
+        job_mod.PlaybackWriter = saved  # type: ignore[misc]
+    return out
+
+
+def run_worker(settings, slug: str, videos: list[Path], concurrency: int) -> float:  # type: ignore[no-untyped-def]
+    """Wall seconds for a real `egocart worker --concurrency N` to finish every video's job."""
+    _enqueue(settings, slug, videos)
+    env = dict(os.environ)
+    env.update(
+        {
+            "EGOCART_DATA_DIR": str(settings.data_dir),
+            "DATABASE_URL": "",
+            "EGOCART_KEEP_RAW_VIDEOS_DAYS": "1",
+            "EGOCART_JOB_POLL_SECONDS": "0.2",
+        }
+    )
+    t0 = time.perf_counter()
+    cmd = [sys.executable, "-m", "backend.cli", "worker", "--exit-when-idle"]
+    subprocess.run(
+        [*cmd, "--concurrency", str(concurrency)],
+        env=env,
+        check=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
+    wall = time.perf_counter() - t0
+    from sqlalchemy import select
+
+    from backend.db.session import session_scope
+    from backend.jobs.models import Job
+
+    with session_scope(settings.sqlalchemy_url, writes=False) as db:
+        states = [j.state for j in db.execute(select(Job)).scalars()]
+    if states.count("succeeded") != len(videos):
+        raise click.ClickException(f"worker run at --concurrency {concurrency}: jobs {states}")
+    return wall
+
+
+def _parse_sizes(text: str) -> list[tuple[int, int]]:
+    out = []
+    for part in text.split(","):
+        w, _, h = part.strip().partition("x")
+        if not (w.isdigit() and h.isdigit()):
+            raise click.BadParameter(f"size {part!r} is not WIDTHxHEIGHT")
+        out.append((int(w), int(h)))
+    return out
+
+
+def _summary(rows: list[JobTiming]) -> dict[str, Any]:
+    minutes = sum(r.video_s for r in rows) / 60.0
+    wall = sum(r.wall_s for r in rows)
+    return {
+        "video_minutes": minutes,
+        "wall_s": wall,
+        "wall_s_per_video_minute": wall / minutes,
+        "realtime_factor": minutes * 60.0 / wall,
+        "stages_s_per_video_minute": {
+            s: sum(r.stages.get(s, 0.0) for r in rows) / minutes for s in STAGES
+        },
+    }
+
+
+def _loadavg() -> str:
+    try:
+        return Path("/proc/loadavg").read_text().strip()
+    except OSError:
+        return "unknown"
+
+
+@click.command("throughput")
+@click.option(
+    "--data",
+    type=click.Path(path_type=Path, file_okay=False, exists=True),
+    required=True,
+    help="A demo-store folder (egocart demo-store generate), with sessions/*/video.mp4.",
+)
+@click.option(
+    "--model",
+    "model_dir",
+    type=click.Path(path_type=Path, file_okay=False, exists=True),
+    required=True,
+    help="A trained model folder for that store.",
+)
+@click.option("--videos", "n_videos", default=2, show_default=True, help="Session videos used.")
+@click.option("--sizes", default="320x240,1280x720,1920x1080", show_default=True)
+@click.option("--seconds", default=0.0, show_default=True, help="Cut each video (0: whole).")
+@click.option("--hog/--no-hog", default=True, show_default=True, help="Also run beside a CPU hog.")
+@click.option(
+    "--slots",
+    default="",
+    help="Also time real worker processes at these --concurrency values, e.g. 1,2.",
+)
+@click.option("--json", "json_out", type=click.Path(path_type=Path, dir_okay=False))
+def bench_throughput(
+    data: Path,
+    model_dir: Path,
+    n_videos: int,
+    sizes: str,
+    seconds: float,
+    hog: bool,
+    slots: str,
+    json_out: Path | None,
+) -> None:
+    """Localize-job wall time per video minute and per stage, idle and beside a CPU hog."""
+    from rich.console import Console
+    from rich.progress import track
+    from rich.table import Table
+
+    import worker.jobs.localize
+    import worker.localize.pipeline  # noqa: F401  (imports are not what a job run measures)
+    from worker.threads import usable_cpus
+
+    console = Console(width=max(Console().width, 120))
+    sources = sorted((data / "sessions").glob("*/video.mp4"))[:n_videos]
+    if not sources:
+        raise click.ClickException(f"{data} has no sessions/*/video.mp4")
+    dims = _parse_sizes(sizes)
+    cpus = usable_cpus()
+    result: dict[str, Any] = {
+        "cpus": cpus,
+        "loadavg_start": _loadavg(),
+        "videos": [str(s) for s in sources],
+        "runs": {},
+    }
+    root = Path(tempfile.mkdtemp(prefix="egocart-throughput-"))
+    try:
+        encoded: list[tuple[Path, str, float]] = []
+        jobs = [(s, d) for d in dims for s in sources]
+        for i, (src, (w, h)) in enumerate(track(jobs, description="re-encoding", console=console)):
+            dest = root / "videos" / f"{i:02d}-{w}x{h}.mp4"
+            dest.parent.mkdir(parents=True, exist_ok=True)
+            encoded.append((dest, f"{w}x{h}", reencode(src, dest, (w, h), seconds)))
+        conditions = ["idle"] + (["hog"] if hog else [])
+        for cond in conditions:
+            settings, slug = _scratch(root, data, model_dir, f"data-{cond}")
+            console.print(f"[bold]{cond}[/]: {len(encoded)} jobs (load {_loadavg()})")
+            if cond == "hog":
+                with cpu_hog(cpus) as pids:
+                    console.print(f"  CPU hog: {len(pids)} spinning processes")
+                    rows = run_jobs_in_process(settings, slug, encoded)
+            else:
+                rows = run_jobs_in_process(settings, slug, encoded)
+            per_size = {
+                size: _summary([r for r in rows if r.size == size])
+                for size in dict.fromkeys(r.size for r in rows)
+            }
+            result["runs"][cond] = {
+                "jobs": [r.__dict__ | {"per_minute": r.per_minute} for r in rows],
+                "by_size": per_size,
+                "loadavg_end": _loadavg(),
+            }
+        table = Table(title="localize job: wall seconds per video minute (lower is better)")
+        table.add_column("size")
+        table.add_column("run")
+        for s in STAGES:
+            table.add_column(s, justify="right")
+        table.add_column("total", justify="right")
+        table.add_column("× real time", justify="right")
+        table.add_column("hog / idle", justify="right")
+        for size in result["runs"]["idle"]["by_size"]:
+            idle = result["runs"]["idle"]["by_size"][size]
+            for cond in conditions:
+                r = result["runs"][cond]["by_size"][size]
+                ratio = r["wall_s_per_video_minute"] / idle["wall_s_per_video_minute"]
+                table.add_row(
+                    size,
+                    cond,
+                    *[f"{r['stages_s_per_video_minute'][s]:.1f}" for s in STAGES],
+                    f"{r['wall_s_per_video_minute']:.1f}",
+                    f"{r['realtime_factor']:.1f}",
+                    f"{ratio:.2f}" if cond != "idle" else "1.00",
+                )
+                if cond != "idle":
+                    r["hog_over_idle"] = ratio
+        console.print(table)
+        slot_counts = [int(x) for x in slots.split(",") if x.strip()]
+        if slot_counts:
+            videos = [v for v, _, _ in encoded]
+            minutes = sum(d for _, _, d in encoded) / 60.0
+            walls = {}
+            for n in slot_counts:
+                settings, slug = _scratch(root, data, model_dir, f"data-slots{n}")
+                walls[n] = run_worker(settings, slug, videos, n)
+            base = walls[slot_counts[0]]
+            st = Table(title=f"real worker processes, {len(videos)} jobs ({minutes:.1f} video min)")
+            for col in ("--concurrency", "wall s", "video min / min", f"vs {slot_counts[0]} slot"):
+                st.add_column(col, justify="right")
+            for n, wall in walls.items():
+                st.add_row(
+                    str(n), f"{wall:.1f}", f"{minutes * 60 / wall:.2f}", f"{base / wall:.2f}"
+                )
+            console.print(st)
+            result["slots"] = {
+                str(n): {"wall_s": w, "throughput_vs_first": base / w} for n, w in walls.items()
+            }
+        result["loadavg_end"] = _loadavg()
+        console.print(
+            f"machine: {cpus} usable cores; load {result['loadavg_start']} -> "
+            f"{result['loadavg_end']}"
+        )
+        if json_out:
+            json_out.write_text(json.dumps(result, indent=2, default=str))
+    finally:
+        shutil.rmtree(root, ignore_errors=True)
