@@ -104,6 +104,11 @@ def demo(prepare_only: bool, preset: str, seed: int) -> None:
 
     _logging()
     settings = get_settings()
+    # Before any work: another instance serving this port or holding the analytics DB would
+    # leave this one half-started (its API failing on the DuckDB lock behind the old server).
+    problem = another_instance(settings, check_port=not prepare_only)
+    if problem:
+        raise click.ClickException(problem)
     prepare_demo(settings, preset=preset, seed=seed)
     if prepare_only:
         return
@@ -133,6 +138,37 @@ def demo(prepare_only: bool, preset: str, seed: int) -> None:
             except subprocess.TimeoutExpired:
                 p.kill()
                 p.wait()
+
+
+def another_instance(settings: object, *, check_port: bool = True) -> str | None:
+    """Why this data dir / port is already taken by a running instance, or None."""
+    import socket
+
+    from backend.core.settings import Settings
+
+    assert isinstance(settings, Settings)
+    if check_port:
+        with socket.socket() as sock:
+            try:
+                sock.bind((settings.host, settings.port))
+            except OSError:
+                return (
+                    f"port {settings.port} on {settings.host} is already in use (another "
+                    "`make demo` or `egocart serve` is running?); stop it, or pick another "
+                    "port with EGOCART_PORT"
+                )
+    path = settings.duckdb_path
+    if path.exists():
+        import duckdb
+
+        try:
+            duckdb.connect(str(path)).close()
+        except duckdb.IOException as exc:
+            return (
+                f"the analytics database {path} is locked by another process (another "
+                f"`make demo`, `egocart serve` or worker on this data dir?); stop it first ({exc})"
+            )
+    return None
 
 
 def _wait_ready(url: str, proc: subprocess.Popen[bytes], timeout: float = 60) -> None:

@@ -7,6 +7,9 @@ import logging
 import shutil
 import subprocess
 import sys
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from datetime import datetime
 from pathlib import Path
 
@@ -40,41 +43,59 @@ def _egocart(*args: str) -> None:
     subprocess.run(cmd, check=True)
 
 
+DEMO_STEPS = 6
+
+
+@contextmanager
+def step(n: int, what: str) -> Iterator[None]:
+    """One progress line when a step starts and one when it ends, with its duration."""
+    t0 = time.monotonic()
+    print(f"[demo {n}/{DEMO_STEPS}] {what} ...", flush=True)
+    yield
+    print(f"[demo {n}/{DEMO_STEPS}] {what}: done in {time.monotonic() - t0:.1f} s", flush=True)
+
+
 def demo_store_dir(settings: Settings) -> Path:
     return settings.data_dir / "demo-store"
 
 
 def prepare_demo(settings: Settings, *, preset: str = "demo", seed: int = 7) -> None:
     """Make the app ready to show: store, model, localized and simulated sessions, accounts."""
-    settings.ensure_dirs()
-    upgrade(settings.sqlalchemy_url)
+    with step(1, "database schema"):
+        settings.ensure_dirs()
+        upgrade(settings.sqlalchemy_url)
     store_dir = demo_store_dir(settings)
     manifest = store_dir / "manifest.json"
     before = manifest.read_bytes() if manifest.is_file() else None
     if before is None and store_dir.exists():
         shutil.rmtree(store_dir)
-    # A no-op when the store is there from this generator version; regenerated otherwise.
-    _egocart(
-        "demo-store",
-        "generate",
-        "--out",
-        str(store_dir),
-        "--preset",
-        preset,
-        "--seed",
-        str(seed),
-        "--if-stale",
-    )
+    with step(2, "demo store (rendered once, a few minutes; cached afterwards)"):
+        # A no-op when the store is there from this generator version; regenerated otherwise.
+        _egocart(
+            "demo-store",
+            "generate",
+            "--out",
+            str(store_dir),
+            "--preset",
+            preset,
+            "--seed",
+            str(seed),
+            "--if-stale",
+        )
     regenerated = manifest.read_bytes() != before
     url = settings.sqlalchemy_url
     with session_scope(url) as db:
         register_store_dir(db, source_dir=store_dir, stores_root=settings.stores_dir)
         has_model = get_active_model_version(db, store_id=DEMO_STORE) is not None
-    if regenerated or not has_model:
-        _egocart("train", "--store", DEMO_STORE, "--data", str(store_dir))
-    register_demo_sessions(settings, store_dir)
-    register_simulated_sessions(settings, store_dir, seed=seed)
-    ensure_demo_accounts(settings)
+    with step(3, "localization model (trained once; cached afterwards)"):
+        if regenerated or not has_model:
+            _egocart("train", "--store", DEMO_STORE, "--data", str(store_dir))
+    with step(4, "demo session videos queued for localization"):
+        register_demo_sessions(settings, store_dir)
+    with step(5, "a week of simulated shoppers"):
+        register_simulated_sessions(settings, store_dir, seed=seed)
+    with step(6, "demo accounts"):
+        ensure_demo_accounts(settings)
 
 
 def register_demo_sessions(settings: Settings, store_dir: Path) -> None:

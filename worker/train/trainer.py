@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import hashlib
+import os
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -65,6 +66,35 @@ def _cache_path(cfg: TrainConfig, frames: FrameSet) -> Path | None:
     h.update(frames.xy.tobytes())
     h.update(f"{cfg.input_hw}|{cfg.augment_copies}|{cfg.seed}|{FEATURE_DIM}|v1".encode())
     return Path(cfg.cache_dir) / f"features-{h.hexdigest()[:20]}.npz"
+
+
+def _cached_features(
+    cfg: TrainConfig,
+    frames: FrameSet,
+    extractor: FeatureExtractor,
+    rng: np.random.Generator,
+    progress: Progress,
+) -> tuple[np.ndarray, np.ndarray]:
+    """extract_features, read from cfg.cache_dir when the same frames were featurized before."""
+    path = _cache_path(cfg, frames)
+    if path is not None and path.is_file():
+        try:
+            with np.load(path) as z:
+                clean, aug = z["clean"], z["aug"]
+            if len(clean) == len(frames) and len(aug) == len(frames) * cfg.augment_copies:
+                progress("features", 1.0)
+                return clean, aug
+        except (OSError, ValueError, KeyError):
+            pass  # a damaged cache file is recomputed and replaced
+    clean, aug = extract_features(
+        extractor, frames, cfg.augment_copies, cfg.input_hw, rng, progress
+    )
+    if path is not None:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp = path.with_name(path.name + f".{os.getpid()}.tmp.npz")
+        np.savez(tmp, clean=clean, aug=aug)
+        os.replace(tmp, path)
+    return clean, aug
 
 
 def validation_split(frames: FrameSet, block: int, every: int) -> tuple[np.ndarray, np.ndarray]:
@@ -175,9 +205,7 @@ def train_store_model(
     torch.set_num_threads(max(1, min(torch.get_num_threads(), 2)))
     rng = np.random.default_rng(cfg.seed)
     extractor = extractor or FeatureExtractor()
-    clean, aug = extract_features(
-        extractor, frames, cfg.augment_copies, cfg.input_hw, rng, progress
-    )
+    clean, aug = _cached_features(cfg, frames, extractor, rng, progress)
     t_feat = time.perf_counter() - t0
 
     tr, va = validation_split(frames, cfg.val_block, cfg.val_every)
