@@ -94,3 +94,21 @@ def test_camera_orientation_points_along_the_heading() -> None:
         qv = np.array([x, y, z])
         rotated = vec + 2 * np.cross(qv, np.cross(qv, vec) + w * vec)
         assert np.allclose(rotated, [u, v, 0.0], atol=1e-6)
+
+
+def test_the_3d_view_opens_framing_the_whole_store() -> None:
+    """The camera starts where every corner of the floor is in view, not a metre from a frustum."""
+    import math
+
+    from worker.scene.viewer import framing_camera
+
+    for w, h in ((10.0, 8.0), (60.0, 25.0), (12.0, 40.0)):
+        (px, py, pz), target = framing_camera(w, h)
+        assert target == (w / 2, h / 2, 0.0)
+        eye = np.array([px, py, pz])
+        forward = np.array(target) - eye
+        forward /= np.linalg.norm(forward)
+        for corner in ((0, 0, 0), (w, 0, 0), (0, h, 0), (w, h, 0)):
+            ray = np.array(corner, float) - eye
+            angle = math.degrees(math.acos(float(ray @ forward / np.linalg.norm(ray))))
+            assert angle < 75.0 / 2, (w, h, corner, angle)

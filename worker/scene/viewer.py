@@ -7,6 +7,7 @@ camera frustums showing the (face-blurred) frames. Started by the API on demand:
 from __future__ import annotations
 
 import json
+import math
 import time
 from pathlib import Path
 
@@ -35,6 +36,37 @@ def _yaw_wxyz(u: float, v: float) -> tuple[float, float, float, float]:
     y = (rot[0, 2] - rot[2, 0]) / (4 * w)
     z = (rot[1, 0] - rot[0, 1]) / (4 * w)
     return float(w), float(x), float(y), float(z)
+
+
+def _angle(
+    eye: tuple[float, float, float], f: tuple[float, float, float], fn: float, x: float, y: float
+) -> float:
+    """Angle between the view direction f (length fn) and the ray from eye to floor point (x, y)."""
+    r = (x - eye[0], y - eye[1], -eye[2])
+    rn = math.sqrt(sum(c * c for c in r))
+    cos = sum(a * b for a, b in zip(r, f, strict=True)) / (rn * fn)
+    return math.acos(max(-1.0, min(1.0, cos)))
+
+
+def framing_camera(
+    width_m: float, height_m: float, fov_deg: float = 75.0, elevation_deg: float = 60.0
+) -> tuple[tuple[float, float, float], tuple[float, float, float]]:
+    """A camera that shows the whole floor at once: in front of and above the store (negative
+    y), looking down at its centre at `elevation_deg`, moved back until every floor corner is
+    inside the field of view with a margin (so nobody starts a metre from the first frustum)."""
+    cx, cy = width_m / 2, height_m / 2
+    elev = math.radians(elevation_deg)
+    limit = math.radians(fov_deg / 2 - 4.0)
+    corners = [(0.0, 0.0), (width_m, 0.0), (0.0, height_m), (width_m, height_m)]
+    dist = max(width_m, height_m) / 2
+    while True:
+        eye = (cx, cy - dist * math.cos(elev), dist * math.sin(elev))
+        f = (cx - eye[0], cy - eye[1], -eye[2])
+        fn = math.sqrt(sum(c * c for c in f))
+
+        if all(_angle(eye, f, fn, x, y) <= limit for x, y in corners) or dist > 1e4:
+            return eye, (cx, cy, 0.0)
+        dist *= 1.1
 
 
 def build_scene(
@@ -125,7 +157,11 @@ def main(
 
     server = viser.ViserServer(host=host, port=port, verbose=False)
     server.scene.set_up_direction("+z")
-    stats = build_scene(server, StoreSpec.load(store_json), trajectory, frames)
+    spec = StoreSpec.load(store_json)
+    position, look_at = framing_camera(spec.width_m, spec.height_m)
+    server.initial_camera.position = position
+    server.initial_camera.look_at = look_at
+    stats = build_scene(server, spec, trajectory, frames)
     click.echo(json.dumps({"ready": True, **stats}), err=True)
     last_seen = time.monotonic()
     while True:
