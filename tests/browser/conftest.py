@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -54,6 +55,10 @@ def store_dir() -> Path:
 
 @pytest.fixture(scope="session")
 def model_dir(store_dir: Path) -> Path | None:
+    # EGOCART_BROWSER_MODEL=none runs the stories that need no trained model (dashboard, roles,
+    # setup) without training one first; the upload and session stories need it.
+    if os.environ.get("EGOCART_BROWSER_MODEL") == "none":
+        return None
     return demo_model_dir(store_dir)
 
 

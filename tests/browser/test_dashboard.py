@@ -87,7 +87,8 @@ def test_dwell_csv_export_downloads_the_filtered_rows(page: Page) -> None:
     ).json()
     everything = page.request.get(f"/api/analytics/dwell?store_id=demo&{API_SIM}").json()
     exported = sum(float(r["total_s"]) for r in rows)
-    assert exported == pytest.approx(weekend["total_s"], rel=1e-6)
+    # the CSV rounds seconds to 0.1 s: at most 0.05 s off per row
+    assert exported == pytest.approx(weekend["total_s"], abs=0.05 * len(rows))
     assert exported < everything["total_s"]
 
 

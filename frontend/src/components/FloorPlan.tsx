@@ -92,11 +92,15 @@ function heatmapImage(grid: HeatmapGrid, store: Store): string | null {
   const py = (y: number) => ((y1 - y) / grid.cell_m) * S;
   ctx.globalCompositeOperation = "destination-out";
   ctx.fillStyle = "#000";
+  ctx.strokeStyle = "#000";
+  // a 1 px stroke round each footprint clears the anti-aliased edge too: thin walls stay clear
+  ctx.lineWidth = 2;
   for (const ob of obstacles(store)) {
     ctx.beginPath();
     ob.polygon.forEach(([x, y], i) => (i ? ctx.lineTo(px(x), py(y)) : ctx.moveTo(px(x), py(y))));
     ctx.closePath();
     ctx.fill();
+    ctx.stroke();
   }
   // beyond the store's walls (the grid's last cells may reach past them)
   ctx.fillRect(px(store.width_m), 0, big.width, big.height);
