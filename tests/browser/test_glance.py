@@ -26,6 +26,8 @@ ALL = "localized,simulated,ground_truth"
 def _doc_shot(page: Page, name: str, selector: str | None = None) -> None:
     """Screenshots for the README (docs/images/screenshots), refreshed by every run."""
     DOC_SHOTS.mkdir(parents=True, exist_ok=True)
+    # the sticky header and filter bar would cover the top of a panel's picture
+    page.add_style_tag(content="header.top, .filters { position: static !important; }")
     target = page.locator(selector) if selector else page
     target.screenshot(path=str(DOC_SHOTS / f"{name}.png"))
 
