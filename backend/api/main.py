@@ -30,6 +30,7 @@ ROUTERS = [
     "backend.accounts.endpoints",
     "backend.stores.endpoints",
     "backend.videos.endpoints",
+    "backend.mapping.endpoints",
     "backend.jobs.endpoints",
     "backend.sessions.endpoints",
     "backend.scenes.endpoints",

@@ -81,6 +81,15 @@ POLICY: dict[tuple[str, str], Rule | Public] = {
     ("GET", "/api/sessions/{session_id}/frames/{frame_index}.jpg"): VIEW_OR_OWN,
     # Opens the session's 3D viewer: a view, though it starts a viewer process.
     ("POST", "/api/sessions/{session_id}/scene"): VIEW_OR_OWN,
+    # Store onboarding (issue 13): the admin uploads, maps, corrects and accepts; the store
+    # page shows everyone who sees the store its onboarding state.
+    ("POST", "/api/stores/{store_id}/mapping-videos"): ADMIN_ONLY,
+    ("GET", "/api/stores/{store_id}/mapping-videos"): VIEW_AND_UPLOADER,
+    ("POST", "/api/stores/{store_id}/mapping-videos/{video_id}/depth"): ADMIN_ONLY,
+    ("POST", "/api/stores/{store_id}/mapping-videos/{video_id}/map"): ADMIN_ONLY,
+    ("GET", "/api/stores/{store_id}/mapping"): VIEW_AND_UPLOADER,
+    ("POST", "/api/stores/{store_id}/mapping/pieces/{piece_id}/points"): ADMIN_ONLY,
+    ("POST", "/api/stores/{store_id}/mapping/accept"): ADMIN_ONLY,
 }
 
 # Route families decided as a whole (longest prefix wins): every analytics GET is a view,

@@ -36,6 +36,7 @@ EXPECTED = {
     "jobs",
     "sessions",
     "model_versions",
+    "mapping_videos",
     "users",
     "alembic_version",
 }

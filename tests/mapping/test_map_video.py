@@ -18,23 +18,10 @@ import pytest
 from click.testing import CliRunner
 
 from backend.cli import main
-from tests.mapping.synth import render_mapping_run
 from worker.sim import geometry
 from worker.sim.store import build_demo_store
 
 POSE_FILES = ("train_set.txt", "test_set.txt", "frames.parquet", "trajectory", ".npz")
-LEGS = [[(1.45, 10.0)], [(4.05, 10.0), (4.05, 5.0)]]  # up a produce lane, across, back down
-
-
-@pytest.fixture(scope="module")
-def mapping_dir(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
-    root = tmp_path_factory.mktemp("onboard")
-    spec = build_demo_store()
-    store = root / "store"
-    store.mkdir()
-    spec.dump(store / "store.json")
-    render_mapping_run(spec, store / "mapping", root / "hidden", "trip-00", LEGS)
-    return store, root / "hidden"
 
 
 def _guard_pose_reads(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -80,6 +80,7 @@ def _fill(path: str, upload: dict[str, Any], users: dict[str, int]) -> str:
         "dataset": "dwell",
         "fmt": "csv",
         "frame_index": "0",
+        "piece_id": "trip.0",
     }
 
     def one(m: re.Match[str]) -> str:

@@ -10,6 +10,7 @@ from worker.jobs.context import JobContext
 
 BUILTIN: dict[str, str] = {
     "localize": "worker.jobs.localize:run",
+    "map": "worker.jobs.map:run",
 }
 
 

@@ -20,7 +20,8 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from backend.stores.spec import StoreSpec
-from worker.mapping.pipeline import depth_dir_for, piece_from_doc
+from worker.mapping.doc import piece_from_doc
+from worker.mapping.pipeline import depth_dir_for
 from worker.sim import geometry
 
 MAX_GAP_S = 4.0

@@ -6,7 +6,6 @@ into EgoCart-format labels. Nothing here reads a pose file.
 
 from __future__ import annotations
 
-import json
 import math
 from collections.abc import Callable
 from pathlib import Path
@@ -17,15 +16,9 @@ import numpy as np
 from backend.stores.spec import StoreSpec
 from worker.mapping.camera import Intrinsics
 from worker.mapping.checks import Piece, check_and_cut
+from worker.mapping.doc import load_doc, piece_from_doc, placement_json, set_points
 from worker.mapping.keyframes import select_keyframes
-from worker.mapping.placement import (
-    Placement,
-    PlanGrids,
-    accepted,
-    place_by_points,
-    scan_points,
-    search,
-)
+from worker.mapping.placement import Placement, PlanGrids, accepted, scan_points, search
 from worker.mapping.reconstruct import _read_depth, reconstruct, segments
 
 Progress = Callable[[str, float], None]
@@ -40,25 +33,6 @@ def depth_dir_for(video: Path) -> Path | None:
 
 def _noop(stage: str, frac: float) -> None:
     pass
-
-
-def _placement_json(p: Placement | None) -> dict[str, Any] | None:
-    if p is None:
-        return None
-
-    def fin(x: float) -> float | None:
-        return None if not math.isfinite(x) else round(float(x), 4)
-
-    return {
-        "R": [[float(v) for v in row] for row in p.R],
-        "t": [float(v) for v in p.t],
-        "method": p.method,
-        "cost": fin(p.cost),
-        "blocked_frac": fin(p.blocked_frac),
-        "scan_m": fin(p.scan_m),
-        "margin": fin(p.margin) if math.isfinite(p.margin) else ("inf" if p.margin > 0 else None),
-        "residual_m": fin(p.residual_m),
-    }
 
 
 def map_runs(
@@ -156,7 +130,7 @@ def map_runs(
             if ok:
                 assert pl is not None
                 prev = (p, pl)
-            pid = f"{run_id}#{len([q for q in pieces_out if q['run_id'] == run_id])}"
+            pid = f"{run_id}.{len([q for q in pieces_out if q['run_id'] == run_id])}"
             pieces_out.append(
                 {
                     "id": pid,
@@ -167,8 +141,8 @@ def map_runs(
                     "uv": np.round(p.uv, 5).tolist(),
                     "scale": None if not math.isfinite(p.scale) else round(p.scale, 5),
                     "checks": p.checks,
-                    "candidate": _placement_json(pl),
-                    "placement": _placement_json(pl) if ok else None,
+                    "candidate": placement_json(pl),
+                    "placement": placement_json(pl) if ok else None,
                     "status": "placed" if ok else "needs points",
                 }
             )
@@ -195,38 +169,4 @@ def _span(run_id: str, a: int, b: int, fps: float, why: str) -> dict[str, Any]:
     }
 
 
-def piece_from_doc(d: dict[str, Any]) -> Piece:
-    scale = d.get("scale")
-    return Piece(
-        d["run_id"],
-        np.asarray(d["frames"], np.int64),
-        np.asarray(d["xy"], np.float64),
-        np.asarray(d["uv"], np.float64),
-        float("nan") if scale is None else float(scale),
-        dict(d.get("checks", {})),
-    )
-
-
-def set_points(
-    doc: dict[str, Any],
-    piece_id: str,
-    pairs: list[tuple[int, float, float]],
-    spec: StoreSpec | None = None,
-) -> dict[str, Any]:
-    """The admin's correction: keyframe -> plan point pairs place (or re-place) a piece."""
-    for d in doc["pieces"]:
-        if d["id"] == piece_id:
-            g = PlanGrids.for_spec(spec) if spec is not None else None
-            pl = place_by_points(piece_from_doc(d), pairs, g)
-            d["placement"] = _placement_json(pl)
-            d["placement"]["points"] = [[int(f), float(x), float(y)] for f, x, y in pairs]
-            d["status"] = "placed"
-            return d
-    raise KeyError(f"no piece {piece_id!r} in the placement")
-
-
-def load_doc(path: Path) -> dict[str, Any]:
-    doc: dict[str, Any] = json.loads(Path(path).read_text())
-    if doc.get("version") != 1 or "pieces" not in doc:
-        raise ValueError(f"{path} is not a placement file written by `egocart map`")
-    return doc
+__all__ = ["depth_dir_for", "load_doc", "map_runs", "piece_from_doc", "set_points"]

@@ -14,7 +14,6 @@ from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
-import cv2
 import numpy as np
 
 from worker.mapping.camera import Intrinsics
@@ -67,6 +66,8 @@ def _read_depth(depth_dir: Path | None, frame: int) -> np.ndarray | None:
     p = depth_dir / f"{frame:06d}.png"
     if not p.exists():
         return None
+    import cv2
+
     d = cv2.imread(str(p), cv2.IMREAD_UNCHANGED)
     return None if d is None else d.astype(np.float32) / 1000.0
 

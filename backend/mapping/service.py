@@ -1,0 +1,255 @@
+"""Mapping videos: store them (with their depth frames), queue `map` jobs, merge the placements,
+apply the admin's points, queue the accept (labels + train) job."""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import re
+import shutil
+import zipfile
+from pathlib import Path
+from typing import Any
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from backend.core.settings import Settings
+from backend.jobs import queue
+from backend.jobs.models import Job
+from backend.mapping.models import MappingState, MappingVideo
+from backend.stores.models import Store
+from backend.videos.service import EXTENSIONS
+from backend.videos.sniff import describe_unknown, sniff_container
+from backend.videos.upload import ReceivedUpload, UploadError, discard
+
+DEPTH_NAME = re.compile(r"^(?:.*/)?(\d{1,6})\.png$")
+MAX_DEPTH_FRAMES = 100_000
+
+
+def mapping_dir(settings: Settings, store_id: str) -> Path:
+    return settings.data_dir / "mapping" / store_id
+
+
+def video_file(settings: Settings, mv: MappingVideo) -> Path:
+    return settings.data_dir / mv.storage_path
+
+
+def depth_dir(settings: Settings, mv: MappingVideo) -> Path:
+    v = video_file(settings, mv)
+    return v.with_name(f"{v.stem}_depth")
+
+
+def placement_file(settings: Settings, mv: MappingVideo) -> Path:
+    return mapping_dir(settings, mv.store_id) / f"{mv.id}.placement.json"
+
+
+def get_store_or_error(db: Session, store_id: str) -> Store:
+    store = db.get(Store, store_id)
+    if store is None:
+        raise UploadError(f"no store {store_id!r}", 404)
+    return store
+
+
+def get_mapping_video(db: Session, store_id: str, video_id: str) -> MappingVideo:
+    mv = db.get(MappingVideo, video_id)
+    if mv is None or mv.store_id != store_id:
+        raise UploadError(f"no mapping video {video_id!r} in store {store_id!r}", 404)
+    return mv
+
+
+def accept_mapping_upload(
+    db: Session, *, settings: Settings, upload: ReceivedUpload, store_id: str, user_id: int | None
+) -> tuple[MappingVideo, bool]:
+    """Store a mapping video (never a shopper session); the same bytes again return the row."""
+    try:
+        get_store_or_error(db, store_id)
+        if upload.size == 0:
+            raise UploadError("the file is empty", 422)
+        container = sniff_container(upload.head)
+        if container is None:
+            raise UploadError(f"not a supported video: {describe_unknown(upload.head)}", 415)
+        existing = db.execute(
+            select(MappingVideo).where(
+                MappingVideo.store_id == store_id, MappingVideo.sha256 == upload.sha256
+            )
+        ).scalar_one_or_none()
+        if existing is not None:
+            discard(upload)
+            return existing, False
+    except UploadError:
+        discard(upload)
+        raise
+    assert upload.temp_path is not None
+    mv = MappingVideo(
+        store_id=store_id,
+        sha256=upload.sha256,
+        size_bytes=upload.size,
+        original_name=upload.filename or "mapping-video",
+        storage_path="",
+        uploaded_by=user_id,
+    )
+    db.add(mv)
+    db.flush()
+    folder = mapping_dir(settings, store_id)
+    folder.mkdir(parents=True, exist_ok=True)
+    final = folder / f"{mv.id}.{EXTENSIONS[container]}"
+    os.replace(upload.temp_path, final)
+    mv.storage_path = str(final.relative_to(settings.data_dir))
+    return mv, True
+
+
+def save_depth_zip(settings: Settings, mv: MappingVideo, upload: ReceivedUpload) -> int:
+    """Unpack a ZIP of 16-bit depth PNGs in millimetres named by video frame (NNNNNN.png)."""
+    assert upload.temp_path is not None
+    try:
+        if upload.head[:2] != b"PK":
+            raise UploadError(
+                "send the depth frames as a ZIP of 16-bit PNGs named by frame (000000.png ...)",
+                415,
+            )
+        try:
+            zf = zipfile.ZipFile(upload.temp_path)
+        except zipfile.BadZipFile as exc:
+            raise UploadError(f"the depth ZIP cannot be read: {exc}", 422) from exc
+        with zf:
+            members = []
+            for info in zf.infolist():
+                if info.is_dir():
+                    continue
+                m = DEPTH_NAME.match(info.filename)
+                if m is None:
+                    raise UploadError(
+                        f"unexpected file {info.filename!r} in the depth ZIP: want NNNNNN.png", 422
+                    )
+                members.append((int(m.group(1)), info))
+            if not members:
+                raise UploadError("the depth ZIP holds no PNG frames", 422)
+            if len(members) > MAX_DEPTH_FRAMES:
+                raise UploadError(f"more than {MAX_DEPTH_FRAMES} depth frames", 413)
+            head = zf.read(members[0][1])
+            if head[:8] != b"\x89PNG\r\n\x1a\n" or head[24] != 16:
+                raise UploadError(
+                    f"{members[0][1].filename} is not a 16-bit PNG (depth in millimetres)", 422
+                )
+            out = depth_dir(settings, mv)
+            tmp = out.with_name(out.name + ".part")
+            shutil.rmtree(tmp, ignore_errors=True)
+            tmp.mkdir(parents=True)
+            for idx, info in members:
+                with zf.open(info) as src, open(tmp / f"{idx:06d}.png", "wb") as dst:
+                    shutil.copyfileobj(src, dst, 1024 * 1024)
+            shutil.rmtree(out, ignore_errors=True)
+            os.replace(tmp, out)
+            return len(members)
+    finally:
+        discard(upload)
+
+
+def queue_map(db: Session, *, settings: Settings, mv: MappingVideo, user_id: int | None) -> Job:
+    if mv.state in (MappingState.queued.value, MappingState.mapping.value) and mv.job_id:
+        job = db.get(Job, mv.job_id)
+        if job is not None and job.state in queue.ACTIVE:
+            return job
+    job = queue.enqueue(
+        db,
+        kind="map",
+        payload={"action": "map", "mapping_video_id": mv.id},
+        store_id=mv.store_id,
+        created_by=user_id,
+        max_attempts=settings.job_max_attempts,
+    )
+    db.flush()
+    mv.state, mv.job_id, mv.error = MappingState.queued.value, job.id, None
+    return job
+
+
+def queue_accept(db: Session, *, settings: Settings, store_id: str, user_id: int | None) -> Job:
+    mapped = list_mapping_videos(db, store_id, state=MappingState.mapped.value)
+    if not mapped:
+        raise UploadError("no mapped video yet: upload mapping videos and map them first", 409)
+    return queue.enqueue(
+        db,
+        kind="map",
+        payload={"action": "accept"},
+        store_id=store_id,
+        created_by=user_id,
+        max_attempts=1,
+    )
+
+
+def list_mapping_videos(db: Session, store_id: str, state: str | None = None) -> list[MappingVideo]:
+    q = select(MappingVideo).where(MappingVideo.store_id == store_id)
+    if state:
+        q = q.where(MappingVideo.state == state)
+    return list(db.execute(q.order_by(MappingVideo.uploaded_at)).scalars())
+
+
+def store_placement(db: Session, settings: Settings, store_id: str) -> dict[str, Any]:
+    """Every mapped video's pieces in floor-plan metres, with their scores, for the store page."""
+    runs: list[dict[str, Any]] = []
+    pieces: list[dict[str, Any]] = []
+    spans: list[dict[str, Any]] = []
+    for mv in list_mapping_videos(db, store_id, state=MappingState.mapped.value):
+        f = placement_file(settings, mv)
+        if not f.exists():
+            continue
+        doc = json.loads(f.read_text())
+        runs += [{**r, "mapping_video_id": mv.id, "video": mv.original_name} for r in doc["runs"]]
+        spans += doc["unplaced_spans"]
+        for d in doc["pieces"]:
+            pl = d.get("placement") or d.get("candidate")
+            path = None
+            if pl is not None:
+                R, t = pl["R"], pl["t"]
+                path = [
+                    [R[0][0] * x + R[0][1] * y + t[0], R[1][0] * x + R[1][1] * y + t[1]]
+                    for x, y in d["xy"]
+                ]
+            pieces.append(
+                {
+                    "id": d["id"],
+                    "mapping_video_id": mv.id,
+                    "status": d["status"],
+                    "span_s": d["span_s"],
+                    "frames": d["frames"],
+                    "keyframes": len(d["frames"]),
+                    "checks": d["checks"],
+                    "placement": d.get("placement"),
+                    "candidate": d.get("candidate"),
+                    "path": path,
+                }
+            )
+    return {"store_id": store_id, "runs": runs, "pieces": pieces, "unplaced_spans": spans}
+
+
+def set_piece_points(
+    db: Session, settings: Settings, store_id: str, piece_id: str, pairs: list[list[float]]
+) -> dict[str, Any]:
+    """Place a piece from the admin's (keyframe frame, x, y) points; returns the piece."""
+    from backend.stores.service import get_store_spec
+    from worker.mapping.doc import set_points  # numpy + scipy only, no OpenCV
+
+    for mv in list_mapping_videos(db, store_id, state=MappingState.mapped.value):
+        f = placement_file(settings, mv)
+        if not f.exists():
+            continue
+        doc = json.loads(f.read_text())
+        if any(d["id"] == piece_id for d in doc["pieces"]):
+            try:
+                d = set_points(
+                    doc,
+                    piece_id,
+                    [(int(p[0]), float(p[1]), float(p[2])) for p in pairs],
+                    get_store_spec(db, store_id),
+                )
+            except (ValueError, IndexError) as exc:
+                raise UploadError(str(exc), 422) from exc
+            buf = io.StringIO()
+            json.dump(doc, buf)
+            tmp = f.with_suffix(".tmp")
+            tmp.write_text(buf.getvalue())
+            os.replace(tmp, f)
+            return dict(d)
+    raise UploadError(f"no piece {piece_id!r} in store {store_id!r}", 404)
