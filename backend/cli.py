@@ -36,6 +36,10 @@ BENCHES: dict[str, tuple[str, str]] = {
     ),
     "analytics": ("backend.analytics.bench:bench_analytics", "Analytics latency vs pandas."),
     "load": ("backend.loadtest.bench:bench_load", "Concurrent dashboard users and uploads."),
+    "onboarding": (
+        "worker.mapping.bench:bench_onboarding",
+        "Labels from mapping videos (no poses) vs hidden ground truth.",
+    ),
 }
 
 

@@ -4,6 +4,7 @@ import { match, navigate, useLocation } from "./router";
 import { Link, Loading } from "./components/ui";
 import { DashboardPage } from "./pages/Dashboard";
 import { LoginPage } from "./pages/Login";
+import { MappingPage } from "./pages/Mapping";
 import { SessionPage } from "./pages/SessionPage";
 import { SessionsPage } from "./pages/Sessions";
 import { StoreSetupPage, StoresPage } from "./pages/Stores";
@@ -88,6 +89,7 @@ function Route({ path }: { path: string }) {
   if (path === "/upload") return <UploadPage />;
   if (path === "/stores") return <StoresPage />;
   if ((m = match("/stores/:id/setup", path))) return <StoreSetupPage id={m.id} />;
+  if ((m = match("/stores/:id/mapping", path))) return <MappingPage id={m.id} key={m.id} />;
   return (
     <div class="page">
       <h1>Page not found</h1>

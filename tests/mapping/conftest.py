@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.mapping.synth import render_mapping_run
+from worker.mapping.synth import render_mapping_run
 from worker.sim.store import build_demo_store
 
 LEGS = [[(1.45, 10.0)], [(4.05, 10.0), (4.05, 5.0)]]  # up a produce lane, across, back down

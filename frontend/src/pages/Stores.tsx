@@ -41,6 +41,11 @@ export function StoresPage() {
                     Set up
                   </Link>
                 )}
+                {can(auth, "setup") && (
+                  <Link class="button" href={`/stores/${encodeURIComponent(s.id)}/mapping`}>
+                    Onboard
+                  </Link>
+                )}
               </p>
             </article>
           ))}

@@ -1,4 +1,4 @@
-"""Synthetic mapping runs for tests and the onboarding bench (the input format of issue 13).
+"""Synthetic mapping runs for the tests and `egocart bench onboarding` (issue 13's input format).
 
 ``DIR/mapping/<run_id>.mp4`` (mp4v, 10 fps) plus ``DIR/mapping/<run_id>_depth/NNNNNN.png`` (16-bit
 millimetres, one per video frame). The ground-truth poses go to a separate file the product never
