@@ -1,0 +1,128 @@
+"""Placement and checks on exact geometry (no SfM): a piece in its own frame is put back where it
+was by the plan's free space and shelves; a look-alike aisle without an anchor is not guessed;
+a scale jump or a flipped heading inside a sub-model cuts it."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from worker.mapping.camera import Intrinsics
+from worker.mapping.checks import Piece, check_and_cut, scale_cuts
+from worker.mapping.placement import PlanGrids, accepted, place_by_points, scan_points, search
+from worker.mapping.reconstruct import SubModel
+from worker.sim.paths import Planner, Track, drive_waypoints
+from worker.sim.render import Renderer
+from worker.sim.store import build_demo_store
+
+CAM = Intrinsics()
+
+
+@pytest.fixture(scope="module")
+def world():  # type: ignore[no-untyped-def]
+    spec = build_demo_store()
+    return spec, Planner(spec), PlanGrids.for_spec(spec), Renderer(spec, 320, 240)
+
+
+def _drive(planner: Planner, start: tuple[float, float], heading: float, legs) -> dict:  # type: ignore[no-untyped-def]
+    tr = Track()
+    tr.start(start, heading)
+    for leg in legs:
+        drive_waypoints(planner, tr, leg, 0.8)
+    t = np.arange(0.05, tr.duration, 0.4)
+    return tr.sample(t)
+
+
+def _piece(smp: dict, rend: Renderer, th: float, shift: tuple[float, float]):  # type: ignore[no-untyped-def]
+    """The ground-truth stretch seen from an arbitrary frame (what SfM + depth scale give)."""
+    xy = np.c_[smp["x"], smp["y"]]
+    uv = np.c_[smp["u"], smp["v"]]
+    c, s = np.cos(th), np.sin(th)
+    R = np.array([[c, -s], [s, c]])
+    lxy = (xy - xy[0]) @ R.T + np.asarray(shift)
+    luv = uv @ R.T
+    depths = [rend.render(x, y, u, v)[1] for (x, y), (u, v) in zip(xy, uv, strict=True)]
+    return xy, lxy, luv, depths
+
+
+def test_a_piece_from_the_entrance_is_put_back_where_it_was(world) -> None:  # type: ignore[no-untyped-def]
+    spec, planner, grids, rend = world
+    smp = _drive(planner, spec.entrance, np.pi / 2, [[(1.45, 9.0)]])
+    truth, lxy, luv, depths = _piece(smp, rend, th=2.1, shift=(5.0, -3.0))
+    scan = scan_points(lxy, luv, depths, CAM)
+    pl = search(grids, lxy, scan, spec.entrance, 0.6, "entrance")
+    placed, _ = pl.apply(lxy, luv)
+    err = np.linalg.norm(placed - truth, axis=1)
+    assert accepted(pl), pl
+    assert err.mean() < 0.12, err.mean()
+
+
+def test_a_chained_piece_in_an_aisle_is_put_back_where_it_was(world) -> None:  # type: ignore[no-untyped-def]
+    _spec, planner, grids, rend = world
+    from worker.sim.store import aisle_centre_x
+
+    x = aisle_centre_x(2)
+    smp = _drive(planner, (x, 5.2), np.pi / 2, [[(x, 12.0)]])
+    truth, lxy, luv, depths = _piece(smp, rend, th=-0.7, shift=(0.0, 0.0))
+    scan = scan_points(lxy, luv, depths, CAM)
+    # the previous piece ended about a metre from where this one starts
+    pl = search(grids, lxy, scan, (x + 0.6, 5.9), 1.5, "chain")
+    placed, _ = pl.apply(lxy, luv)
+    assert accepted(pl), pl
+    assert np.linalg.norm(placed - truth, axis=1).mean() < 0.15
+
+
+def test_without_an_anchor_a_look_alike_aisle_is_not_a_guess(world) -> None:  # type: ignore[no-untyped-def]
+    _spec, planner, grids, rend = world
+    from worker.sim.store import aisle_centre_x
+
+    x = aisle_centre_x(3)
+    smp = _drive(planner, (x, 6.0), np.pi / 2, [[(x, 11.0)]])
+    truth, lxy, luv, depths = _piece(smp, rend, th=0.4, shift=(1.0, 1.0))
+    pl = search(grids, lxy, scan_points(lxy, luv, depths, CAM), None, 0.0, "search")
+    placed, _ = pl.apply(lxy, luv)
+    wrong = np.linalg.norm(placed - truth, axis=1).mean() > 0.5
+    # a straight aisle looks like its neighbours: either it is placed right or it waits for points
+    assert not (accepted(pl) and wrong), pl
+
+
+def test_admin_points_with_error_place_a_piece_within_their_error(world) -> None:  # type: ignore[no-untyped-def]
+    spec, planner, grids, rend = world
+    smp = _drive(planner, spec.entrance, np.pi / 2, [[(1.45, 9.0)]])
+    truth, lxy, luv, _ = _piece(smp, rend, th=1.0, shift=(2.0, 2.0))
+    frames = np.arange(len(lxy)) * 4
+    piece = Piece("run", frames, lxy, luv, 1.0)
+    rng = np.random.default_rng(0)
+    idx = [0, len(lxy) // 2, len(lxy) - 1]
+    pairs = [(int(frames[i]), *(truth[i] + rng.normal(0, 0.2, 2))) for i in idx]
+    pl = place_by_points(piece, pairs, grids)  # type: ignore[arg-type]
+    placed, _ = pl.apply(lxy, luv)
+    assert np.linalg.norm(placed - truth, axis=1).mean() < 0.3
+    with pytest.raises(ValueError, match="at least two points"):
+        place_by_points(piece, pairs[:1], grids)  # type: ignore[arg-type]
+
+
+def _sub(n: int, ratio: np.ndarray, yaw: np.ndarray) -> SubModel:
+    """A level camera driving along x in SfM units, heading ``yaw``."""
+    C = np.c_[np.arange(n) * 0.1, np.zeros(n), np.zeros(n)]  # world: x forward, z up... in SfM
+    Rs = []
+    for a in yaw:
+        f = np.array([np.cos(a), np.sin(a), 0.0])  # optical axis (camera z)
+        down = np.array([0.0, 0.0, -1.0])  # camera y (image down)
+        right = np.cross(down, f)  # camera x = y cross z
+        Rs.append(np.stack([right, down, f]))  # rows: camera axes in world = cam_from_world
+    return SubModel(np.arange(n) * 3, C, np.array(Rs), ratio, np.full(n, 50), 0.5)
+
+
+def test_checks_cut_a_sub_model_at_a_scale_jump_and_a_heading_flip() -> None:
+    n = 60
+    ratio = np.r_[np.full(30, 2.0), np.full(30, 2.6)]  # a 30 % scale jump
+    assert 28 <= scale_cuts(ratio, 0.05)[0] <= 31
+    assert scale_cuts(np.full(n, 2.0) * (1 + 0.01 * np.sin(np.arange(n))), 0.05) == []
+    yaw = np.zeros(n)
+    yaw[45:] = np.pi  # opposite-facing frames matched on repeated shelf modules
+    pieces, dropped = check_and_cut("run", _sub(n, ratio, yaw), fps=10.0)
+    spans = [(int(p.frames[0]), int(p.frames[-1])) for p in pieces]
+    assert len(pieces) == 3, (spans, dropped)
+    assert all(abs(p.scale - (2.0 if p.frames[0] < 90 else 2.6)) < 0.05 for p in pieces)
+    assert spans[1][1] < 45 * 3 <= spans[2][0]
