@@ -44,6 +44,10 @@ BENCHES: dict[str, tuple[str, str]] = {
         "worker.throughput:bench_throughput",
         "Localize-job wall time per video minute, per stage, idle and beside a CPU hog.",
     ),
+    "onboarding": (
+        "worker.mapping.bench:bench_onboarding",
+        "Labels from mapping videos (no poses) vs hidden ground truth.",
+    ),
 }
 
 

@@ -4,6 +4,7 @@ import { match, navigate, useLocation } from "./router";
 import { Forbidden, Link, Loading } from "./components/ui";
 import { DashboardPage } from "./pages/Dashboard";
 import { LoginPage } from "./pages/Login";
+import { MappingPage } from "./pages/Mapping";
 import { SessionPage } from "./pages/SessionPage";
 import { SessionsPage } from "./pages/Sessions";
 import { StoreSetupPage, StoresPage } from "./pages/Stores";
@@ -93,6 +94,7 @@ function Route({ path, auth }: { path: string; auth: Auth }) {
     return can(auth, "view") || can(auth, "setup") ? <StoresPage /> : <Forbidden roles={rolesFor("view")} what="The store list" />;
   }
   if ((m = match("/stores/:id/setup", path))) return need("setup", <StoreSetupPage id={m.id} />, "Store setup");
+  if ((m = match("/stores/:id/mapping", path))) return need("setup", <MappingPage id={m.id} key={m.id} />, "Store onboarding");
   return (
     <div class="page">
       <h1>Page not found</h1>
