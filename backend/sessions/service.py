@@ -12,8 +12,8 @@ from sqlalchemy.orm import Session
 from backend.analytics.db import AnalyticsDB
 from backend.db.base import utcnow
 from backend.db.session import session_scope
+from backend.domain.quality import quality, review_reason
 from backend.sessions.models import CartSession, SessionStatus
-from backend.sessions.quality import quality, review_reason
 
 log = logging.getLogger("egocart.ingest")
 
@@ -46,7 +46,7 @@ def list_sessions(
 
 
 def trajectory_quality(path: Path) -> dict[str, Any]:
-    """The quality figures of a trajectory file (see backend.sessions.quality)."""
+    """The quality figures of a trajectory file (see backend.domain.quality)."""
     import pyarrow.parquet as pq
 
     t = pq.read_table(path, columns=["zone_id", "position_sigma_m", "zone_confidence"])

@@ -16,8 +16,8 @@ from fastapi.testclient import TestClient
 
 from backend.core.settings import Settings
 from backend.db.session import session_scope
+from backend.domain.quality import UNLOCALIZED_SIGMA_M
 from backend.sessions.models import CartSession, SessionStatus
-from backend.sessions.quality import UNLOCALIZED_SIGMA_M
 from backend.trajectories.schema import POINT_SCHEMA, write_parquet_atomic
 from tests.accounts.helpers import STORE_ID, admin_bearer, api, bearer, make_store, make_users
 

@@ -17,7 +17,7 @@ import numpy as np
 import pyarrow as pa
 import pytest
 
-from backend.sessions.quality import quality, review_reason, unlocalized_mask
+from backend.domain.quality import quality, review_reason, unlocalized_mask
 from backend.stores.spec import StoreSpec
 from tests.browser.stack import demo_model_dir, demo_store_dir
 

@@ -129,8 +129,8 @@ def evaluate_sessions(data: Path, model_dir: Path, sample_fps: float, limit: int
     """Localize demo session videos end to end; dwell error and speed per stage."""
     import pyarrow.parquet as pq
 
+    from backend.domain.quality import quality, review_reason
     from backend.domain.spec import StoreSpec
-    from backend.sessions.quality import quality, review_reason
     from worker.localize.artifact import STORE
     from worker.localize.pipeline import get_localizer, localize_video_timed
     from worker.localize.video import decode_sampled
@@ -214,7 +214,7 @@ def evaluate_sessions(data: Path, model_dir: Path, sample_fps: float, limit: int
 
 def _verdict(loc: Any, feats: np.ndarray, dt: float) -> tuple[np.ndarray, dict[str, Any], str]:
     """Per-frame out-of-store flags, the smoothed track's quality and the session verdict."""
-    from backend.sessions.quality import quality, review_reason
+    from backend.domain.quality import quality, review_reason
 
     _, obs, _ = loc.observations(feats)
     flags = loc.out_of_store(obs)
@@ -274,7 +274,7 @@ def evaluate_ood(
         flags, q, verdict = _verdict(loc, feats, dt)
         _, obs, _ = loc.observations(feats)
         track = loc.smooth(obs, dt)
-        from backend.sessions.quality import unlocalized_mask
+        from backend.domain.quality import unlocalized_mask
 
         un = unlocalized_mask(track.zone_id, track.position_sigma_m)
         inside = np.zeros(n, bool)
@@ -517,7 +517,7 @@ def collect_confidence(
     held-out test runs of `conditions` and of up to n_sessions demo sessions."""
     import pyarrow.parquet as pq
 
-    from backend.sessions.quality import unlocalized_mask
+    from backend.domain.quality import unlocalized_mask
     from worker.localize.dataset import load_egocart_split
     from worker.localize.video import decode_sampled
 

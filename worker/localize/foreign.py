@@ -17,7 +17,7 @@ import itertools
 
 import numpy as np
 
-from backend.stores.spec import StoreSpec
+from backend.domain.spec import StoreSpec
 
 FOREIGN_KINDS = ("other_layout", "colour_bars", "noise", "black")
 

@@ -9,7 +9,7 @@ from typing import Any
 import numpy as np
 import torch
 
-from backend.sessions.quality import UNLOCALIZED_SIGMA_M
+from backend.domain.quality import UNLOCALIZED_SIGMA_M
 from worker.localize.artifact import ModelArtifact
 from worker.localize.backbone import FeatureExtractor, embed, retrieval_embedding
 from worker.localize.calibration import apply_calibration

@@ -12,7 +12,7 @@ from typing import Any
 
 import numpy as np
 
-from backend.stores.spec import StoreSpec
+from backend.domain.spec import StoreSpec
 from worker.mapping.checks import Piece
 from worker.mapping.placement import Placement, PlanGrids, place_by_points
 

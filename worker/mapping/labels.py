@@ -19,7 +19,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from backend.stores.spec import StoreSpec
+from backend.domain.spec import StoreSpec
 from worker.mapping.doc import piece_from_doc
 from worker.mapping.pipeline import depth_dir_for
 from worker.sim import geometry

@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from backend.stores.spec import StoreSpec
+from backend.domain.spec import StoreSpec
 from worker.mapping.camera import Intrinsics
 from worker.mapping.checks import Piece, check_and_cut
 from worker.mapping.doc import load_doc, piece_from_doc, placement_json, set_points

@@ -23,7 +23,7 @@ from dataclasses import dataclass, field
 import numpy as np
 from scipy.ndimage import distance_transform_edt
 
-from backend.stores.spec import StoreSpec
+from backend.domain.spec import StoreSpec
 from worker.mapping.camera import Intrinsics
 from worker.mapping.checks import Piece
 from worker.sim import geometry

@@ -13,7 +13,7 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-from backend.stores.spec import StoreSpec
+from backend.domain.spec import StoreSpec
 from worker.sim.paths import Planner, Track, drive_waypoints
 from worker.sim.render import Conditions, Renderer
 
