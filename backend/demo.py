@@ -63,6 +63,7 @@ def prepare_demo(settings: Settings, *, preset: str = "demo", seed: int = 7) -> 
         preset,
         "--seed",
         str(seed),
+        "--no-mapping-videos",  # the demo does not need them (about 10x the training frames)
         "--if-stale",
     )
     regenerated = manifest.read_bytes() != before

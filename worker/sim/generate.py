@@ -68,12 +68,14 @@ PRESETS: dict[str, Preset] = {
     "tiny": Preset("tiny", 160, 120, 2, 1, 240, 90, 1, 5.0, scope="small", workers=1),
     "demo": Preset("demo", 320, 240, 4, 2, 3000, 1000, 5, 10.0, train_trips=6, test_trips=2),
     "egocart": Preset("egocart", 320, 240, 6, 3, 13360, 6171, 6, 10.0),  # the thesis' counts
+    # the whole store at the localizer's input size, for comparing layouts quickly
+    "small": Preset("small", 160, 120, 4, 2, 1500, 500, 4, 10.0, train_trips=3, test_trips=1),
 }
 RUN_FPS = 3.0  # EgoCart frames were extracted at 3 fps
 # Lateral offsets (metres) of the tours per direction parity. A held-out tour never retraces a
 # training pass: in the same direction it drives >= 0.4 m from every training tour and about 0.3 m
-# from the mapping trips (which follow the planner's routes near the aisle centres), and it takes
-# the aisles in the opposite column order, so it turns from one aisle into the next the other way.
+# from the mapping trips where they follow the planner's routes near the aisle centres, and it
+# turns from one aisle into the next on other lines across the walkways.
 TRAIN_OFFSETS = {0: (-0.4, 0.0, -0.2), 1: (0.4, 0.0, 0.2)}
 TEST_OFFSETS = {0: 0.4, 1: -0.4}
 TOUR_CLEARANCE_M = (
@@ -259,12 +261,12 @@ def condition_variant(
 
 
 def tour_plan(split: str, i: int) -> tuple[int, float, bool]:
-    """(parity, lateral offset, reversed column order) of tour ``i`` of a split."""
+    """(direction parity, lateral offset, held out) of tour ``i`` of a split."""
     if split == "train":
         parity = i % 2
         return parity, TRAIN_OFFSETS[parity][(i // 2) % 3], False
     parity = (i + 1) % 2
-    return parity, TEST_OFFSETS[parity], (i // 2) % 2 == 0
+    return parity, TEST_OFFSETS[parity], True
 
 
 def _runs(
@@ -279,8 +281,8 @@ def _runs(
     rng = rng_for("runs", split, seed)
     runs = []
     for i in range(n):
-        parity, offset, reverse = tour_plan(split, i)
-        legs = tour_fn(parity, offset, preset.scope, reverse)
+        parity, offset, held_out = tour_plan(split, i)
+        legs = tour_fn(parity, offset, preset.scope, held_out)
         track = _tour_track(planner, spec, legs, float(rng.uniform(0.7, 0.95)))
         runs.append((f"{split}-{i:02d}", track))
     return runs

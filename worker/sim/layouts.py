@@ -23,6 +23,7 @@ import itertools
 from dataclasses import asdict, dataclass
 
 from backend.stores.spec import Obstacle, StoreSpec, Zone
+from worker.sim import routes
 from worker.sim.paths import Pt
 from worker.sim.textures import rng_for
 
@@ -30,7 +31,7 @@ WALL = 0.2
 DEPTH = 0.9  # gondola depth (two back-to-back half shelves)
 FRONT_Y = 5.0  # front strip (entrance, checkouts, marginal area) below this
 CROSS = 2.0  # cross aisle between two blocks
-BACK = 2.0  # corridor between the last gondola and the wall shelves
+BACK = 2.4  # corridor between the last gondola and the wall shelves (passes + an outer lane)
 WALL_SHELF = 0.6
 CHECKOUT_W = 0.7
 CHECKOUT_Y = (1.4, 3.0)
@@ -437,14 +438,23 @@ class Layout:
 
     # --- routes ------------------------------------------------------------------------------
 
+    def _connect(self, a: Pt, b: Pt) -> list[Pt]:
+        """Via points from a to b along walkways (canonical frame): for vertical aisles across to
+        the lane beside the first gondola, along it, and across again; for horizontal aisles
+        down the current corridor to the front walkway, along it and up again."""
+        if self.vertical:
+            lane = self.gx0 - 0.5
+            return [(lane, a[1]), (lane, b[1])]
+        return [(a[0], 4.0), (b[0], 4.0)]
+
     def tour(
-        self, parity: int, offset: float, scope: str = "full", reverse: bool = False
+        self, parity: int, offset: float, scope: str = "full", held_out: bool = False
     ) -> list[list[Pt]]:
         """A store tour as legs of via points (see `worker.sim.routes.tour`).
 
         ``parity`` flips the direction of every pass, ``offset`` shifts the cart sideways (metres)
-        in every aisle and walkway, ``reverse`` drives each block's aisles in the opposite column
-        order (so the turns from one aisle into the next cross the walkways the other way).
+        in every aisle and walkway, ``held_out`` turns from one aisle into the next on other lines
+        across the walkways (0.3 m beyond the training tours' turns) and takes another checkout.
         """
         p, W, H = self.p, self.width, self.height
         n = p.aisles
@@ -464,46 +474,51 @@ class Layout:
         base = self.gx0 if self.vertical else FRONT_Y
         centres = [base + self.pitch * c + DEPTH + p.aisle_width_m / 2 for c in range(n)]
         centres.append(base + self.pitch * n + DEPTH + BACK / 2)
-        blocks = range(p.blocks) if full else range(1)
-        for k in blocks:
+        shift = 0.3 if held_out else 0.0
+        ends = []
+        for k in range(p.blocks if full else 1):
             a0, a1 = self.block_ext[k]
-            a0 -= 0.7 if self.vertical or k > 0 else 1.0
-            a1 += 0.7
-            cols = list(range(len(centres) if full else 3))
-            if reverse:
-                cols = cols[::-1]
-            passes: list[Pt] = []
-            for c in cols:
-                b = centres[c] + offset
-                up = (c + parity + k) % 2 == 0
-                ends = (a0, a1) if up else (a1, a0)
-                for a in ends:
-                    passes.append((b, a) if self.vertical else (a, b))
-            legs.append(passes)
+            ends.append((a0 - (0.7 if self.vertical or k > 0 else 1.0) - shift, a1 + 0.7 + shift))
+        cols = centres if full else centres[:3]
+        seq = routes.serpentine(ends, [cols] * len(ends), parity, offset, self.vertical)
+        # in and out without a transit through an aisle (it would retrace another run's pass):
+        # along the lane beside the first gondola (vertical aisles) or the front walkway
+        if self.vertical:
+            lane = self.gx0 - 0.5
+            legs.append([(lane, seq[0][1]), *seq, (lane, seq[-1][1]), (lane, 4.0)])
+        else:
+            legs.append([(seq[0][0], 4.0), *seq, (seq[-1][0], 4.0)])
         if full:
             sgn = 1 if parity % 2 == 0 else -1
-            # the front walkway, then the cross aisle(s) and the far corridor
-            xs = (self.gx0 - 0.8, W - WALL - WALL_SHELF - 1.0)
+            # the front walkway, then the cross aisle(s) and the far corridor, each reached along
+            # walkways and the lane beside the first gondola (never through an aisle)
+            outer = W - WALL - WALL_SHELF - 0.4  # 0.4 m beyond any pass of the far corridor
+            xs = (self.gx0 - 0.8, outer)
             xs = xs if sgn > 0 else xs[::-1]
-            legs.append([(xs[0], 4.0 + offset), (xs[1], 4.0 + offset)])
+            walks = [[(xs[0], 4.0 + offset), (xs[1], 4.0 + offset)]]
+            crosses = [b[1] + CROSS / 2 for b in self.block_ext[:-1]]
+            crosses.append(self.block_ext[-1][1] + BACK / 2)
             if self.vertical:
-                crosses = [b[1] + CROSS / 2 for b in self.block_ext[:-1]]
-                crosses.append(self.block_ext[-1][1] + BACK / 2)
-                for y in crosses:
-                    legs.append([(xs[1], y + offset), (xs[0], y + offset)])
+                for j, y in enumerate(crosses):
+                    x_a, x_b = (xs[1], xs[0]) if j % 2 == 0 else xs
+                    walks.append([(x_a, y + offset), (x_b, y + offset)])
             else:
-                ys = (FRONT_Y - 0.9, H - WALL - WALL_SHELF - 1.0)
+                ys = (FRONT_Y - 0.9, H - WALL - WALL_SHELF - 0.4)
                 ys = ys if sgn > 0 else ys[::-1]
-                crosses = [b[1] + CROSS / 2 for b in self.block_ext[:-1]]
-                crosses.append(self.block_ext[-1][1] + BACK / 2)
-                for x in crosses:
-                    legs.append([(x + offset, ys[0]), (x + offset, ys[1])])
+                for j, x in enumerate(crosses):
+                    y_a, y_b = ys if j % 2 == 0 else ys[::-1]
+                    walks.append([(x + offset, y_a), (x + offset, y_b)])
+            cur = legs[-1][-1]
+            for w in walks:
+                legs.append([*self._connect(cur, w[0]), *w])
+                cur = w[-1]
             corr = self.marginal_corridors if sgn > 0 else self.marginal_corridors[::-1]
-            for x in corr:
-                legs.append([(x + offset * 0.5, 3.6), (x + offset * 0.5, 1.1)])
+            for i, x in enumerate(corr):
+                dead_end = [(x + offset * 0.5, 3.6), (x + offset * 0.5, 1.1)]
+                legs.append([*self._connect(cur, dead_end[0]), *dead_end] if i == 0 else dead_end)
                 legs.append([(x + offset * 0.5, 3.6)])
         k = parity % len(self.lanes)
-        if reverse:
+        if held_out:
             k = len(self.lanes) - 1 - k
         lane = self.lanes[k]
         legs.append([(lane, 3.7), (lane, 0.8)])

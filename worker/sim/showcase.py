@@ -12,7 +12,9 @@ import cv2
 import numpy as np
 
 from worker.sim.render import Conditions, Figure, Renderer
-from worker.sim.store import build_demo_store, draw_floorplan, draw_zones
+from worker.sim.store import build_demo_store, build_store, draw_floorplan, draw_zones
+
+LAYOUT_SHOTS = [("egocart", 0), ("crosswise", 0), ("lshape", 0), ("random", 1), ("random", 4)]
 
 # (caption, x, y, u, v, conditions)
 SHOTS: list[tuple[str, float, float, float, float, Conditions]] = [
@@ -63,12 +65,34 @@ def contact_sheet(cols: int = 4) -> np.ndarray:
     return np.concatenate(rows, axis=0)
 
 
+def layouts_sheet(ppm: int = 10) -> np.ndarray:
+    """Floor plan above zone map of each layout in LAYOUT_SHOTS, captioned, side by side (RGB)."""
+    cols = []
+    for name, seed in LAYOUT_SHOTS:
+        spec, _d = build_store(name, seed)
+        plan = np.asarray(draw_floorplan(spec, ppm))
+        zones = np.asarray(draw_zones(spec, ppm))
+        w = plan.shape[1]
+        cap = np.full((22, w, 3), 255, np.uint8)
+        label = name if name != "random" else f"random --seed {seed}"
+        cv2.putText(cap, label, (4, 16), cv2.FONT_HERSHEY_SIMPLEX, 0.5, (0, 0, 0), 1, cv2.LINE_AA)
+        gap = np.full((6, w, 3), 255, np.uint8)
+        cols.append(np.concatenate([cap, plan, gap, zones], axis=0))
+    h = max(c.shape[0] for c in cols)
+    padded = []
+    for c in cols:
+        pad = np.full((h - c.shape[0], c.shape[1], 3), 255, np.uint8)
+        padded += [np.concatenate([c, pad], axis=0), np.full((h, 10, 3), 255, np.uint8)]
+    return np.concatenate(padded[:-1], axis=1)
+
+
 def main(out: Path) -> None:
     out.mkdir(parents=True, exist_ok=True)
     spec = build_demo_store()
     draw_floorplan(spec).save(out / "floorplan.png")
     draw_zones(spec).save(out / "zones.png")
     cv2.imwrite(str(out / "contact_sheet.png"), contact_sheet()[..., ::-1])
+    cv2.imwrite(str(out / "layouts.png"), layouts_sheet()[..., ::-1])
 
 
 if __name__ == "__main__":

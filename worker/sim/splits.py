@@ -76,10 +76,16 @@ def min_retrace_distance(
 
 
 def aisle_pass_mask(
-    spec: StoreSpec, test: Frames, heading_tol_deg: float = 20.0, probe_m: float = 1.6
+    spec: StoreSpec,
+    test: Frames,
+    heading_tol_deg: float = 20.0,
+    probe_m: float = 1.6,
+    inside_m: float = 1.0,
 ) -> np.ndarray:
     """Frames driven along an aisle between its shelves: inside an aisle zone, heading within
-    ``heading_tol_deg`` of the zone's long axis, and a shelf within ``probe_m`` on both sides."""
+    ``heading_tol_deg`` of the zone's long axis, and a shelf within ``probe_m`` on both sides,
+    also ``inside_m`` ahead and behind (the turns at the aisle's ends, where every route bends
+    towards the next aisle, are not aisle passes)."""
     x, y = np.asarray(test["x"], float), np.asarray(test["y"], float)
     u, v = np.asarray(test["u"], float), np.asarray(test["v"], float)
     zone = geometry.zone_of(spec, x, y)
@@ -94,9 +100,81 @@ def aisle_pass_mask(
     zc = np.where(inz, zone, 0)
     along = np.abs(u * axis[zc, 0] + v * axis[zc, 1]) >= np.cos(np.radians(heading_tol_deg))
     px, py = axis[zc, 1], axis[zc, 0]  # perpendicular to the aisle axis
-    left = np.zeros(len(x), bool)
-    right = np.zeros(len(x), bool)
-    for r in np.arange(0.25, probe_m + 1e-9, 0.25):
-        left |= geometry.blocked(spec, x + r * px, y + r * py)
-        right |= geometry.blocked(spec, x - r * px, y - r * py)
-    return inz & aisle[zc] & along & left & right
+    ax, ay = axis[zc, 0], axis[zc, 1]
+    between = np.ones(len(x), bool)
+    for s_m in (-inside_m, 0.0, inside_m):
+        cx, cy = x + s_m * ax, y + s_m * ay
+        left = np.zeros(len(x), bool)
+        right = np.zeros(len(x), bool)
+        for r in np.arange(0.25, probe_m + 1e-9, 0.25):
+            left |= geometry.blocked(spec, cx + r * px, cy + r * py)
+            right |= geometry.blocked(spec, cx - r * px, cy - r * py)
+        between &= left & right
+    return inz & aisle[zc] & along & between
+
+
+def planned_frames(preset: str, layout: str, seed: int, split: str) -> dict[str, np.ndarray]:
+    """The frames `generate` would write for a split (poses and run ids only, nothing rendered)."""
+    from worker.sim import generate as g
+    from worker.sim.paths import Planner
+    from worker.sim.routes import tours_for
+    from worker.sim.store import build_store
+
+    pr = g.PRESETS[preset]
+    spec, _desc = build_store(layout, seed)
+    planner = Planner(spec, clearance_m=g.TOUR_CLEARANCE_M, smooth_margin_m=0.3)
+    runs = g._runs(planner, spec, pr, seed, split, tours_for(layout, seed))
+    target = pr.train_frames if split == "train" else pr.test_frames
+    counts = g._allocate([tr.duration for _r, tr in runs], target)
+    plans = [
+        (rid, tr, (np.arange(n) + 0.5) * (tr.duration / n))
+        for (rid, tr), n in zip(runs, counts, strict=True)
+    ]
+    plans += g._trips(spec, pr, seed, split)
+    cols: dict[str, list[np.ndarray]] = {
+        k: [] for k in ("x", "y", "u", "v", "run_id", "frame_in_run")
+    }
+    for rid, tr, times in plans:
+        smp = tr.sample(times)
+        for k in "xyuv":
+            cols[k].append(smp[k])
+        cols["run_id"].append(np.array([rid] * len(times)))
+        cols["frame_in_run"].append(np.arange(len(times)))
+    return {k: np.concatenate(v) for k, v in cols.items()}
+
+
+def report(preset: str, layout: str, seed: int = 7) -> dict[str, float]:
+    """Retrace figures of a store's planned splits: held-out tours and trips against the
+    training tours and against all training runs (tours and mapping trips)."""
+    from worker.sim.store import build_store
+
+    spec, _desc = build_store(layout, seed)
+    train = planned_frames(preset, layout, seed, "train")
+    test = planned_frames(preset, layout, seed, "test")
+    tours = {
+        k: v[np.char.startswith(train["run_id"].astype(str), "train-")] for k, v in train.items()
+    }
+    d_all = retrace_distances(train, test)
+    d_tours = retrace_distances(tours, test)
+    passes = aisle_pass_mask(spec, test)
+    is_trip = np.char.find(test["run_id"].astype(str), "trip") >= 0
+    out: dict[str, float] = {}
+    for name, sel in (("tours", ~is_trip), ("trips", is_trip)):
+        m = passes & sel
+        if not sel.any():
+            continue
+        out[f"{name}_aisle_frames"] = float(m.sum())
+        if m.any():
+            out[f"{name}_aisle_min_vs_tours_m"] = float(d_tours[m].min())
+            out[f"{name}_aisle_min_vs_all_m"] = float(d_all[m].min())
+        out[f"{name}_within_0.3_vs_tours_pct"] = float(100 * np.mean(d_tours[sel] < 0.3))
+        out[f"{name}_within_0.3_vs_all_pct"] = float(100 * np.mean(d_all[sel] < 0.3))
+    return out
+
+
+if __name__ == "__main__":  # python -m worker.sim.splits PRESET LAYOUT [SEED]
+    import json
+    import sys
+
+    args = sys.argv[1:]
+    print(json.dumps(report(args[0], args[1], int(args[2]) if len(args) > 2 else 7), indent=1))
