@@ -49,3 +49,36 @@ def test_backbone_is_the_imagenet_lite0_from_the_package() -> None:
     assert float(p.max()) > 10.0 / 1000
     feats = FeatureExtractor(net)(preprocess([img]))
     assert feats.shape == (1, FEATURE_DIM)
+
+
+def test_metrics_record_the_epochs_that_ran(tmp_path) -> None:  # type: ignore[no-untyped-def]
+    """A small store trains past the requested epochs to reach min_steps; metrics.json says so
+    (it recorded the configured number)."""
+    import json
+
+    from worker.localize.dataset import FrameSet
+    from worker.sim.geometry import is_free
+    from worker.sim.render import Renderer
+    from worker.sim.store import build_demo_store
+    from worker.train.trainer import TrainConfig, train_store_model
+
+    store = build_demo_store()
+    r = Renderer(store, 64, 48)
+    rng = np.random.default_rng(0)
+    cand = rng.uniform([1, 1], [store.width_m - 1, store.height_m - 1], (400, 2))
+    xy = np.array([p for p in cand if is_free(store, p[0], p[1], 0.4)][:40])
+    uv = np.tile([1.0, 0.0], (40, 1))
+    images = [
+        r.render(x, y, u, v)[0][..., ::-1].copy() for (x, y), (u, v) in zip(xy, uv, strict=True)
+    ]
+    frames = FrameSet(
+        xy=xy, uv=uv, zone=np.zeros(40, np.int64), run=np.zeros(40, np.int64), images=images
+    )
+    cfg = TrainConfig(epochs=2, min_steps=30, augment_copies=1, val_block=5, val_every=4)
+    metrics = train_store_model(store, frames, tmp_path / "model", cfg)
+    assert metrics["epochs_configured"] == 2
+    per_epoch = math.ceil(metrics["train_rows"] / cfg.batch_size)
+    assert metrics["epochs"] == math.ceil(30 / per_epoch) > 2
+    assert (
+        json.loads((tmp_path / "model" / "metrics.json").read_text())["epochs"] == metrics["epochs"]
+    )
