@@ -249,6 +249,7 @@ def evaluate_ood(
                 "unlocalized_pct": 100.0 * q["unlocalized_frames"] / max(1, q["frames"]),
                 "verdict": verdict,
                 "foreign": True,
+                "whole_video": True,
             }
         )
     sdir = data / "sessions"
@@ -265,22 +266,26 @@ def evaluate_ood(
     )
     if videos:
         dec = decode_sampled(videos[0], sample_fps, loc.art.input_hw)
-        frames = list(dec.frames)
+        # a 10 s stretch (at 3 fps) in the middle of the session's first 50 s
+        frames = list(dec.frames[: int(50 * sample_fps)])
         n = len(frames)
-        a, b = n // 3, min(n, n // 3 + n_frames // 3)  # a 10 s stretch at 3 fps
+        a, b = n // 2 - n_frames // 6, min(n, n // 2 + n_frames // 6)
         frames[a:b] = covered_lens(frames[a:b], seed)
         feats = loc.features(frames)
-        flags, q, verdict = _verdict(loc, feats, dt)
+        from backend.sessions.quality import quality, review_reason, unlocalized_mask
+
         _, obs, _ = loc.observations(feats)
+        flags = loc.out_of_store(obs)
         track = loc.smooth(obs, dt)
-        from backend.sessions.quality import unlocalized_mask
+        q = quality(track.zone_id, track.position_sigma_m, track.zone_confidence)
+        verdict = "needs review" if review_reason(q) else "ready"
 
         un = unlocalized_mask(track.zone_id, track.position_sigma_m)
         inside = np.zeros(n, bool)
         inside[a:b] = True
         rows.append(
             {
-                "input": f"covered lens {b - a} frames inside a {n}-frame session",
+                "input": f"covered lens, {b - a} frames inside {n} of a session",
                 "frames": int(b - a),
                 "flagged_pct": 100.0 * float(flags[inside].mean()),
                 "unlocalized_pct": 100.0 * float(un[inside].mean()),
@@ -316,7 +321,9 @@ def evaluate_ood(
         "rows": rows,
         "detection_pct": det,
         "own_false_alarm_pct": 100.0 * own_flagged / max(1, own_frames) if own_frames else None,
-        "foreign_ready": [r["input"] for r in foreign if r["verdict"] == "ready"],
+        "foreign_ready": [
+            r["input"] for r in foreign if r.get("whole_video") and r["verdict"] == "ready"
+        ],
         "thresholds": loc.art.ood.to_dict(),
     }
 
