@@ -246,6 +246,8 @@ def _fit_calibration(
     dt = frames.step_seconds(1.0 / 3.0)
     confs, hits = [], []
     blocks = np.unique(block)
+    # At most 40 blocks (1200 frames): enough bins for an isotonic fit, bounded training time.
+    blocks = blocks[:: max(1, int(np.ceil(len(blocks) / 40)))]
     for k, b in enumerate(blocks):
         rows = va[block == b]
         if len(rows) < 2:
