@@ -46,3 +46,17 @@ def test_isotonic_calibration_fixes_an_overconfident_score() -> None:
     assert sum(b["n"] for b in bins) == 2000
     assert np.all(np.diff(cal["y"]) >= 0)
     assert fit_isotonic(conf[:5], correct[:5])["method"] == "identity"
+
+
+def test_a_video_less_like_the_store_than_its_own_frames_gets_no_benefit_of_the_doubt() -> None:
+    rng = np.random.default_rng(2)
+    own = np.clip(rng.normal(0.85, 0.05, 600), 0, 1)
+    ood = fit_ood(own, None, np.arange(600) // 30)
+    # another store: look-alike shelves, many frames above the hard floor, few typical ones
+    other = rng.normal((ood.sim_floor + ood.sim_soft) / 2, 0.01, 90)
+    assert (other > ood.sim_floor).mean() > 0.9
+    assert ood.flags(other, None).mean() > 0.6
+    # the store's own session with a few poor frames keeps them
+    session = np.clip(rng.normal(0.85, 0.05, 90), 0, 1)
+    session[10:14] = ood.sim_soft - 0.02
+    assert not ood.flags(session, None).any()

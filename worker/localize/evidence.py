@@ -16,7 +16,9 @@ At training the same statistics are recorded on the held-out validation blocks (
 and the index never saw, searched against the training frames only), and the thresholds come
 from their distribution: a frame is out of store when its windowed similarity is below what the
 store's own held-out frames produce (their 0.1 % quantile, less a margin), or when it is only
-moderately similar and the heads disagree far more than they ever do on the store's frames.
+moderately similar and the heads disagree far more than they ever do on the store's frames, or
+when it is only moderately similar in a video that as a whole is less like the store than 95 %
+of the store's own frames (see OodModel.flags).
 """
 
 from __future__ import annotations
@@ -30,6 +32,7 @@ import numpy as np
 log = logging.getLogger("egocart.localize")
 
 WINDOW = 5  # frames (1.7 s at 3 fps)
+MIN_CONTEXT_FRAMES = 6  # a video this long is judged as a whole too
 SIM_QUANTILE = 0.001
 SIM_MARGIN = 0.02
 SOFT_QUANTILE = 0.05
@@ -79,9 +82,17 @@ class OodModel:
         return cls(**d)
 
     def flags(self, sim: np.ndarray, disagree: np.ndarray | None) -> np.ndarray:
-        """True for frames that do not look like this store."""
+        """True for frames that do not look like this store.
+
+        Evidence also accumulates over the video: when the video as a whole (its median
+        windowed similarity) is less like the store than 95 % of the store's own frames, a
+        frame gets no benefit of the doubt, and every frame below that level is flagged. A
+        video of another store with look-alike shelves has many frames above the hard floor,
+        but not a typical similarity; the store's own sessions do."""
         ws = running_median(sim, self.window)
         out = ws < self.sim_floor
+        if len(ws) >= MIN_CONTEXT_FRAMES and float(np.median(ws)) < self.sim_soft:
+            out |= ws < self.sim_soft
         if disagree is not None and self.disagree_max is not None:
             wd = running_median(disagree, self.window)
             out |= (ws < self.sim_soft) & (wd > self.disagree_max)
