@@ -32,7 +32,9 @@ from typing import Any
 import click
 import cv2
 
-STAGES = ("probe", "decode", "face blur", "infer", "smooth", "write")
+# "face blur" is the wait for the playback frames after localization: blurring runs on a thread
+# beside decoding, inference and smoothing, and only what is left then adds to the job's time.
+STAGES = ("probe", "decode", "infer", "smooth", "face blur", "write")
 
 
 @dataclass
@@ -42,6 +44,7 @@ class JobTiming:
     video_s: float
     wall_s: float
     stages: dict[str, float] = field(default_factory=dict)
+    blur_thread_s: float = 0.0  # face blurring + JPEG on the playback thread (overlapped)
 
     @property
     def per_minute(self) -> float:
@@ -170,13 +173,10 @@ def run_jobs_in_process(
             stages: dict[str, float] = {}
             marks = [*ctx.marks, ("end", end)]
             for (stage, a), (_, b) in itertools.pairwise(marks):
-                key = "write" if stage in ("frames", "write") else stage
+                key = "face blur" if stage == "frames" else stage
                 stages[key] = stages.get(key, 0.0) + (b - a)
             stages["probe"] = stages.get("probe", 0.0) + (marks[0][1] - t0)
-            # Face blurring runs inside the decode pass; split it out of "decode".
-            stages["face blur"] = blur_s[0]
-            stages["decode"] = max(0.0, stages.get("decode", 0.0) - blur_s[0])
-            out.append(JobTiming(path.name, size, video_s, end - t0, stages))
+            out.append(JobTiming(path.name, size, video_s, end - t0, stages, blur_s[0]))
     finally:
         job_mod.PlaybackWriter = saved  # type: ignore[misc]
     return out
@@ -237,6 +237,7 @@ def _summary(rows: list[JobTiming]) -> dict[str, Any]:
         "stages_s_per_video_minute": {
             s: sum(r.stages.get(s, 0.0) for r in rows) / minutes for s in STAGES
         },
+        "blur_thread_s_per_video_minute": sum(r.blur_thread_s for r in rows) / minutes,
     }
 
 
@@ -335,6 +336,7 @@ def bench_throughput(
         for s in STAGES:
             table.add_column(s, justify="right")
         table.add_column("total", justify="right")
+        table.add_column("blur thread", justify="right")
         table.add_column("× real time", justify="right")
         table.add_column("hog / idle", justify="right")
         for size in result["runs"]["idle"]["by_size"]:
@@ -347,6 +349,7 @@ def bench_throughput(
                     cond,
                     *[f"{r['stages_s_per_video_minute'][s]:.1f}" for s in STAGES],
                     f"{r['wall_s_per_video_minute']:.1f}",
+                    f"{r['blur_thread_s_per_video_minute']:.1f}",
                     f"{r['realtime_factor']:.1f}",
                     f"{ratio:.2f}" if cond != "idle" else "1.00",
                 )

@@ -6,11 +6,13 @@ trajectory has, see worker.video.decode); `write_session_frames` decodes a video
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import shutil
 import time
 from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
 from pathlib import Path
 
 import cv2
@@ -33,7 +35,12 @@ def thumbnail(frame: np.ndarray) -> np.ndarray:
 
 
 class PlaybackWriter:
-    """Collects blurred JPEGs in `<out_dir>.tmp`; `commit` replaces `out_dir` atomically."""
+    """Collects blurred JPEGs in `<out_dir>.tmp`; `commit` replaces `out_dir` atomically.
+
+    Face detection and JPEG encoding run on one background thread (OpenCV releases the GIL), so
+    they overlap the caller's decoding, inference and smoothing instead of adding to them;
+    `commit` waits for the last frame.
+    """
 
     def __init__(self, out_dir: Path) -> None:
         self.out_dir = Path(out_dir)
@@ -42,20 +49,38 @@ class PlaybackWriter:
         self.tmp.mkdir(parents=True)
         self.index: list[dict[str, object]] = []
         self.faces = 0
-        self.seconds = 0.0  # time spent here (resize, face detection, JPEG), for the benches
+        self.seconds = 0.0  # time spent blurring and encoding (on the thread), for the benches
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix="playback")
+        self._pending: list[Future[None]] = []
 
     def add(self, idx: int, t: float, frame: np.ndarray) -> None:
+        # Resize here: the queue then holds small frames, never full-resolution ones.
+        small = thumbnail(frame)
+        if small is frame:
+            small = frame.copy()  # the caller may reuse its buffer
+        self._pending.append(self._pool.submit(self._write, idx, t, small))
+
+    def _write(self, idx: int, t: float, frame: np.ndarray) -> None:
         t0 = time.perf_counter()
-        blurred, k = blur_faces(thumbnail(frame))
-        self.faces += k
+        blurred, k = blur_faces(frame)
         ok, buf = cv2.imencode(".jpg", blurred, [cv2.IMWRITE_JPEG_QUALITY, 80])
         if not ok:
             raise ValueError(f"could not encode frame {idx}")
         (self.tmp / f"{idx:07d}.jpg").write_bytes(buf.tobytes())
+        self.faces += k
         self.index.append({"frame_index": idx, "t": round(t, 4), "faces_blurred": k})
         self.seconds += time.perf_counter() - t0
 
+    def _drain(self) -> None:
+        try:
+            for f in self._pending:
+                f.result()
+        finally:
+            self._pending = []
+            self._pool.shutdown(wait=True)
+
     def commit(self) -> dict[str, int]:
+        self._drain()
         (self.tmp / "index.json").write_text(json.dumps(self.index))
         if self.out_dir.exists():
             shutil.rmtree(self.out_dir)
@@ -63,6 +88,10 @@ class PlaybackWriter:
         return {"frames": len(self.index), "faces_blurred": self.faces}
 
     def abort(self) -> None:
+        for f in self._pending:
+            f.cancel()
+        with contextlib.suppress(Exception):
+            self._drain()
         shutil.rmtree(self.tmp, ignore_errors=True)
 
 
