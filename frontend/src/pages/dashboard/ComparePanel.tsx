@@ -5,7 +5,7 @@ import { api, load, type PlotlyFigure } from "../../api/client";
 import { ExportLinks } from "../../components/ExportLinks";
 import { Plot } from "../../components/Plot";
 import { OKABE_ITO } from "../../components/colors";
-import { ErrorBox, Loading, Panel, fmtDuration } from "../../components/ui";
+import { Empty, ErrorBox, Loading, Panel, fmtDuration } from "../../components/ui";
 import { navigate } from "../../router";
 import { useLoad } from "../../stores";
 import { NoMatch, type PanelProps } from "./common";
@@ -67,7 +67,7 @@ export function ComparePanel(props: PanelProps) {
       </div>
       {cmp.state === "loading" && <Loading what="the comparison" />}
       {cmp.state === "error" && <ErrorBox message={cmp.message} retry={retry} />}
-      {cmp.state === "missing" && <NoMatch filters={props.filters}>Period comparison is not available on this server.</NoMatch>}
+      {cmp.state === "missing" && <Empty>Period comparison is not available on this server.</Empty>}
       {c && (
         <>
           <div class="cards" data-testid="compare-cards">

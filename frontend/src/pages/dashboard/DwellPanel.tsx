@@ -3,7 +3,7 @@ import { api, load, type DwellResult, type PlotlyFigure } from "../../api/client
 import { ExportLinks } from "../../components/ExportLinks";
 import { Plot } from "../../components/Plot";
 import { OKABE_ITO } from "../../components/colors";
-import { ErrorBox, Loading, Panel, fmtDuration, fmtPct } from "../../components/ui";
+import { Empty, ErrorBox, Loading, Panel, fmtDuration, fmtPct } from "../../components/ui";
 import { useLoad } from "../../stores";
 import { NoMatch, type PanelProps } from "./common";
 
@@ -36,7 +36,7 @@ export function DwellPanel(props: PanelProps) {
     <Panel title="Dwell per department" id="dwell-panel" actions={props.exports && <ExportLinks dataset="dwell" query={q} label="dwell per zone" />}>
       {dwell.state === "loading" && <Loading what="dwell" />}
       {dwell.state === "error" && <ErrorBox message={dwell.message} retry={retry} />}
-      {dwell.state === "missing" && <NoMatch filters={props.filters}>Dwell analytics are not available on this server.</NoMatch>}
+      {dwell.state === "missing" && <Empty>Dwell analytics are not available on this server.</Empty>}
       {dwell.state === "ok" && !depts.length && (
         <NoMatch filters={props.filters} sessions={dwell.data.sessions}>
           No stay of {props.minVisit} s or more in a zone: lower “Count a visit after”.

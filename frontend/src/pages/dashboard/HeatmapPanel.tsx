@@ -5,7 +5,7 @@ import { api, load, type DwellResult, type HeatmapGrid, type Store } from "../..
 import { FloorPlan, insidePolygon, obstacles } from "../../components/FloorPlan";
 import { ExportLinks } from "../../components/ExportLinks";
 import { HEAT_CSS, heat } from "../../components/colors";
-import { ErrorBox, Loading, Panel, fmtNum, fmtPct } from "../../components/ui";
+import { Empty, ErrorBox, Loading, Panel, fmtNum, fmtPct } from "../../components/ui";
 import { useLoad } from "../../stores";
 import { NoMatch, setParam, type PanelProps } from "./common";
 
@@ -122,7 +122,7 @@ export function HeatmapPanel(props: PanelProps & { store: Store; metric: Metric;
     >
       {state.state === "loading" && <Loading what={view === "heat" ? "the heatmap" : "dwell per zone"} />}
       {state.state === "error" && <ErrorBox message={state.message} retry={view === "heat" ? retry : retryDwell} />}
-      {state.state === "missing" && <NoMatch filters={props.filters}>Heatmaps are not available on this server.</NoMatch>}
+      {state.state === "missing" && <Empty>Heatmaps are not available on this server.</Empty>}
       {(g || d) && (
         <div
           class="heatmap"

@@ -3,7 +3,7 @@ import { api, load, type OccupancyResult, type PlotlyFigure } from "../../api/cl
 import { ExportLinks } from "../../components/ExportLinks";
 import { Plot } from "../../components/Plot";
 import { OKABE_ITO, VIRIDIS_PLOTLY } from "../../components/colors";
-import { ErrorBox, Loading, Panel } from "../../components/ui";
+import { Empty, ErrorBox, Loading, Panel } from "../../components/ui";
 import { WEEKDAYS } from "../../filters";
 import { useLoad } from "../../stores";
 import { NoMatch, type PanelProps } from "./common";
@@ -32,7 +32,7 @@ export function OccupancyPanel(props: PanelProps) {
     <Panel title="Busy hours and weekdays" id="occupancy-panel" actions={props.exports && <ExportLinks dataset="occupancy" query={props.af} label="occupancy by hour and weekday" />}>
       {occ.state === "loading" && <Loading what="occupancy" />}
       {occ.state === "error" && <ErrorBox message={occ.message} retry={retry} />}
-      {occ.state === "missing" && <NoMatch filters={props.filters}>Occupancy analytics are not available on this server.</NoMatch>}
+      {occ.state === "missing" && <Empty>Occupancy analytics are not available on this server.</Empty>}
       {o && !any && <NoMatch filters={props.filters} sessions={0} />}
       {any && hourFig && gridFig && (
         <>

@@ -1,20 +1,20 @@
 import { api, load } from "../../api/client";
 import { ExportLinks } from "../../components/ExportLinks";
-import { ErrorBox, Loading, Panel, fmtDuration, fmtPct } from "../../components/ui";
+import { Empty, ErrorBox, Loading, Panel, fmtDuration, fmtPct } from "../../components/ui";
 import { useLoad } from "../../stores";
 import { NoMatch, type PanelProps } from "./common";
 
 export function StopsPanel(props: PanelProps) {
   const [stops, retry] = useLoad(() => load(() => api.GET("/api/analytics/stops", { params: { query: props.af } })), [props.fkey]);
   const rows = stops.state === "ok" ? stops.data.zones.filter((z) => z.stops > 0).sort((a, b) => b.stop_s - a.stop_s) : [];
-  const sessions = stops.state === "ok" ? Math.max(0, ...stops.data.zones.map((z) => z.sessions)) : undefined;
   return (
     <Panel title="Where carts stand still" id="stops-panel" actions={props.exports && <ExportLinks dataset="stops" query={props.af} label="stops per zone" />}>
       {stops.state === "loading" && <Loading what="stops" />}
       {stops.state === "error" && <ErrorBox message={stops.message} retry={retry} />}
-      {stops.state === "missing" && <NoMatch filters={props.filters}>Stop analytics are not available on this server.</NoMatch>}
+      {stops.state === "missing" && <Empty>Stop analytics are not available on this server.</Empty>}
       {stops.state === "ok" && !rows.length && (
-        <NoMatch filters={props.filters} sessions={sessions}>
+        // the stops view does not count the sessions it read: say what is missing, and what to loosen
+        <NoMatch filters={props.filters}>
           No cart stood still for {stops.data.min_stop_s} s or more in this selection.
         </NoMatch>
       )}

@@ -1,7 +1,7 @@
 import { api, load } from "../../api/client";
 import { ExportLinks } from "../../components/ExportLinks";
 import { Plot, shortLabels } from "../../components/Plot";
-import { ErrorBox, Loading, Panel } from "../../components/ui";
+import { Empty, ErrorBox, Loading, Panel } from "../../components/ui";
 import { useLoad } from "../../stores";
 import { NoMatch, setParam, type PanelProps } from "./common";
 
@@ -33,7 +33,7 @@ export function TransitionsPanel(props: PanelProps) {
     >
       {fig.state === "loading" && <Loading what="flows" />}
       {fig.state === "error" && <ErrorBox message={fig.message} retry={retry} />}
-      {fig.state === "missing" && <NoMatch filters={props.filters}>Flow analytics are not available on this server.</NoMatch>}
+      {fig.state === "missing" && <Empty>Flow analytics are not available on this server.</Empty>}
       {fig.state === "ok" &&
         (traces.length ? (
           <Plot figure={shortLabels({ ...fig.data, data: traces })} label={`Zone-to-zone flows as a ${kind}`} height={520} testId="transitions-chart" server />
