@@ -130,5 +130,7 @@ def test_admin_maps_a_store_from_its_video(
         f"/api/stores/demo/mapping/pieces/{p['id']}/points", json={"pairs": [[f0, 1, 1], [f1]]}
     )
     assert r.status_code == 422
+    assert client.get("/api/stores/demo").json()["has_model"] is False
     r = client.post("/api/stores/demo/mapping/accept")
     assert r.status_code == 202 and r.json()["kind"] == "map"
+    # (running that job trains a model: minutes of CPU, left to `egocart train`'s own tests)
