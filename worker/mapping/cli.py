@@ -27,7 +27,11 @@ class _DefaultRun(click.Group):
 
 @click.group("map", cls=_DefaultRun)
 def map_group() -> None:
-    """Label mapping videos without poses (SfM + depth + floor plan), check, accept."""
+    """Label mapping videos without poses (SfM + depth + floor plan), check, accept.
+
+    `egocart map --store ID VIDEO...` is `egocart map run ...`; then `map points` corrects a piece
+    and `map accept` writes labels for `egocart train --store ID --data DIR`.
+    """
 
 
 def _store(store_id: str, store_json: Path | None):  # type: ignore[no-untyped-def]
