@@ -16,6 +16,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from backend.core.settings import Settings
+from backend.domain.placement import set_points
 from backend.jobs import queue
 from backend.jobs.models import Job
 from backend.mapping.models import MappingState, MappingVideo
@@ -229,7 +230,6 @@ def set_piece_points(
 ) -> dict[str, Any]:
     """Place a piece from the admin's (keyframe frame, x, y) points; returns the piece."""
     from backend.stores.service import get_store_spec
-    from worker.mapping.doc import set_points  # numpy + scipy only, no OpenCV
 
     for mv in list_mapping_videos(db, store_id, state=MappingState.mapped.value):
         f = placement_file(settings, mv)

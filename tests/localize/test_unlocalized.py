@@ -6,7 +6,7 @@ from pathlib import Path
 
 import numpy as np
 
-from backend.sessions.quality import UNLOCALIZED_SIGMA_M, quality, review_reason
+from backend.domain.quality import UNLOCALIZED_SIGMA_M, quality, review_reason
 from worker.localize.artifact import ModelArtifact
 from worker.localize.evidence import OodModel
 from worker.localize.localizer import Localizer

@@ -10,27 +10,15 @@
 from __future__ import annotations
 
 import itertools
-from dataclasses import dataclass, field
 
 import numpy as np
 
+from backend.domain.placement import Piece
 from worker.mapping.plane import floor_plane, project
 from worker.mapping.reconstruct import SubModel
 
 MAX_TURN_RPS = 1.6  # rad/s: faster than any cart turn (1.0 in place)
 MAX_SPEED_MPS = 2.0
-
-
-@dataclass
-class Piece:
-    """A checked stretch of one run in its own metric 2D frame."""
-
-    run_id: str
-    frames: np.ndarray  # video frame indices of its keyframes
-    xy: np.ndarray  # (N, 2) metres, local frame
-    uv: np.ndarray  # (N, 2) unit headings, local frame
-    scale: float  # metres per SfM unit (nan: no depth)
-    checks: dict[str, float | str | int] = field(default_factory=dict)
 
 
 def _rolling_median(a: np.ndarray, k: int = 5) -> np.ndarray:

@@ -18,14 +18,14 @@ more than a metre away (look-alike aisles); otherwise it waits for the admin's p
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 
 import numpy as np
 from scipy.ndimage import distance_transform_edt
 
+from backend.domain.placement import Piece, Placement, fit_points
 from backend.domain.spec import StoreSpec
 from worker.mapping.camera import Intrinsics
-from worker.mapping.checks import Piece
 from worker.sim import geometry
 
 CELL_M = 0.05
@@ -89,22 +89,6 @@ def scan_points(
 def _rot(th: float) -> np.ndarray:
     c, s = np.cos(th), np.sin(th)
     return np.array([[c, -s], [s, c]])
-
-
-@dataclass
-class Placement:
-    R: np.ndarray
-    t: np.ndarray
-    method: str  # "entrance" | "chain" | "search" | "points"
-    cost: float
-    blocked_frac: float
-    scan_m: float
-    margin: float  # cost gap to the best pose more than a metre away (inf: none that good)
-    residual_m: float = float("nan")  # admin points only
-    notes: list[str] = field(default_factory=list)
-
-    def apply(self, xy: np.ndarray, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        return xy @ self.R.T + self.t, uv @ self.R.T
 
 
 def _costs(
@@ -203,26 +187,11 @@ def accepted(p: Placement) -> bool:
 def place_by_points(
     piece: Piece, pairs: list[tuple[int, float, float]], g: PlanGrids | None = None
 ) -> Placement:
-    """Rigid (depth scale known) or similarity fit from admin points: (keyframe frame, x, y)."""
-    idx = {int(f): i for i, f in enumerate(piece.frames)}
-    use = [(idx[f], x, y) for f, x, y in pairs if f in idx]
-    if len(use) < 2:
-        raise ValueError("need at least two points on keyframes of the piece")
-    P = np.array([piece.xy[i] for i, _x, _y in use])
-    Q = np.array([[x, y] for _i, x, y in use])
-    mp, mq = P.mean(0), Q.mean(0)
-    U, S, Vt = np.linalg.svd((Q - mq).T @ (P - mp))
-    D = np.eye(2)
-    if np.linalg.det(U @ Vt) < 0:
-        D[1, 1] = -1
-    R = U @ D @ Vt
-    s = 1.0
-    if not np.isfinite(piece.scale):  # no depth: the points give the scale too
-        s = float(np.trace(np.diag(S) @ D) / ((P - mp) ** 2).sum())
-    t = mq - s * R @ mp
-    res = float(np.mean(np.linalg.norm((s * (P @ R.T)) + t - Q, axis=1)))
-    blk = float("nan")
+    """The admin's fit (`backend.domain.placement.fit_points`), scored on the plan's grid."""
+    pl = fit_points(piece, pairs)
     if g is not None:
-        W = s * (piece.xy @ R.T) + t
-        blk = float(g.lookup(g.blocked.astype(np.float32), W[:, 0], W[:, 1], 1.0).mean())
-    return Placement(s * R, t, "points", float("nan"), blk, float("nan"), float("nan"), res)
+        W = pl.apply(piece.xy, piece.uv)[0]
+        pl.blocked_frac = float(
+            g.lookup(g.blocked.astype(np.float32), W[:, 0], W[:, 1], 1.0).mean()
+        )
+    return pl

@@ -1,0 +1,136 @@
+"""Pieces of a mapping run and their placement on the floor plan: the data and the admin's fit.
+
+Shared by the worker (which finds pieces by Structure from Motion and places them by a search over
+the plan, `worker/mapping/`) and the API (which applies an admin's point pairs while the admin
+watches the residual), so it is numpy only. The placement file written by `egocart map` stores each
+piece and its placement as JSON; `piece_from_doc` and `placement_json` are its two directions.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from backend.domain.spec import StoreSpec
+from backend.domain.zones import points_in_polygon
+
+
+@dataclass
+class Piece:
+    """A checked stretch of one run in its own metric 2D frame."""
+
+    run_id: str
+    frames: np.ndarray  # video frame indices of its keyframes
+    xy: np.ndarray  # (N, 2) metres, local frame
+    uv: np.ndarray  # (N, 2) unit headings, local frame
+    scale: float  # metres per SfM unit (nan: no depth)
+    checks: dict[str, float | str | int] = field(default_factory=dict)
+
+
+@dataclass
+class Placement:
+    R: np.ndarray
+    t: np.ndarray
+    method: str  # "entrance" | "chain" | "search" | "points"
+    cost: float
+    blocked_frac: float
+    scan_m: float
+    margin: float  # cost gap to the best pose more than a metre away (inf: none that good)
+    residual_m: float = float("nan")  # admin points only
+    notes: list[str] = field(default_factory=list)
+
+    def apply(self, xy: np.ndarray, uv: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        return xy @ self.R.T + self.t, uv @ self.R.T
+
+
+def fit_points(piece: Piece, pairs: list[tuple[int, float, float]]) -> Placement:
+    """Rigid (depth scale known) or similarity fit from admin points: (keyframe frame, x, y).
+
+    The returned placement's ``blocked_frac`` is NaN: the caller scores it against its plan.
+    """
+    idx = {int(f): i for i, f in enumerate(piece.frames)}
+    use = [(idx[f], x, y) for f, x, y in pairs if f in idx]
+    if len(use) < 2:
+        raise ValueError("need at least two points on keyframes of the piece")
+    P = np.array([piece.xy[i] for i, _x, _y in use])
+    Q = np.array([[x, y] for _i, x, y in use])
+    mp, mq = P.mean(0), Q.mean(0)
+    U, S, Vt = np.linalg.svd((Q - mq).T @ (P - mp))
+    D = np.eye(2)
+    if np.linalg.det(U @ Vt) < 0:
+        D[1, 1] = -1
+    R = U @ D @ Vt
+    s = 1.0
+    if not np.isfinite(piece.scale):  # no depth: the points give the scale too
+        s = float(np.trace(np.diag(S) @ D) / ((P - mp) ** 2).sum())
+    t = mq - s * R @ mp
+    res = float(np.mean(np.linalg.norm((s * (P @ R.T)) + t - Q, axis=1)))
+    nan = float("nan")
+    return Placement(s * R, t, "points", nan, nan, nan, nan, res)
+
+
+def blocked_share(spec: StoreSpec, xy: np.ndarray) -> float:
+    """Share of plan points inside an obstacle of the plan (exact polygons, no margin)."""
+    xy = np.asarray(xy, np.float64).reshape(-1, 2)
+    if len(xy) == 0:
+        return float("nan")
+    inside = np.zeros(len(xy), bool)
+    for ob in spec.obstacles:
+        inside |= points_in_polygon(xy[:, 0], xy[:, 1], ob.polygon)
+    return float(inside.mean())
+
+
+def placement_json(p: Placement | None) -> dict[str, Any] | None:
+    if p is None:
+        return None
+
+    def fin(x: float) -> float | None:
+        return None if not math.isfinite(x) else round(float(x), 4)
+
+    return {
+        "R": [[float(v) for v in row] for row in p.R],
+        "t": [float(v) for v in p.t],
+        "method": p.method,
+        "cost": fin(p.cost),
+        "blocked_frac": fin(p.blocked_frac),
+        "scan_m": fin(p.scan_m),
+        "margin": fin(p.margin) if math.isfinite(p.margin) else ("inf" if p.margin > 0 else None),
+        "residual_m": fin(p.residual_m),
+    }
+
+
+def piece_from_doc(d: dict[str, Any]) -> Piece:
+    scale = d.get("scale")
+    return Piece(
+        d["run_id"],
+        np.asarray(d["frames"], np.int64),
+        np.asarray(d["xy"], np.float64),
+        np.asarray(d["uv"], np.float64),
+        float("nan") if scale is None else float(scale),
+        dict(d.get("checks", {})),
+    )
+
+
+def set_points(
+    doc: dict[str, Any],
+    piece_id: str,
+    pairs: list[tuple[int, float, float]],
+    spec: StoreSpec | None = None,
+) -> dict[str, Any]:
+    """The admin's correction: keyframe -> plan point pairs place (or re-place) a piece."""
+    for d in doc["pieces"]:
+        if d["id"] == piece_id:
+            piece = piece_from_doc(d)
+            pl = fit_points(piece, pairs)
+            if spec is not None:
+                pl.blocked_frac = blocked_share(spec, pl.apply(piece.xy, piece.uv)[0])
+            out = placement_json(pl)
+            assert out is not None
+            out["points"] = [[int(f), float(x), float(y)] for f, x, y in pairs]
+            d["placement"] = out
+            d["status"] = "placed"
+            return d
+    raise KeyError(f"no piece {piece_id!r} in the placement")
