@@ -7,6 +7,7 @@ from typing import Annotated
 
 from fastapi import Depends, HTTPException, Request
 from sqlalchemy.orm import Session
+from starlette.requests import HTTPConnection
 
 from backend.accounts.models import User
 from backend.analytics.db import AnalyticsDB
@@ -14,10 +15,11 @@ from backend.core.settings import Settings, get_settings
 from backend.db.session import session_scope
 
 
-def get_db(request: Request) -> Iterator[Session]:
+def get_db(request: HTTPConnection) -> Iterator[Session]:
     """A metadata DB session for one request; the request boundary commits."""
     settings: Settings = request.app.state.settings
-    writes = request.method not in ("GET", "HEAD", "OPTIONS")
+    # a websocket has no method: it only reads
+    writes = request.scope.get("method", "GET") not in ("GET", "HEAD", "OPTIONS")
     with session_scope(settings.sqlalchemy_url, writes=writes) as db:
         yield db
 

@@ -12,6 +12,7 @@ from dataclasses import dataclass
 
 from fastapi import HTTPException, Request
 from sqlalchemy.orm import Session
+from starlette.requests import HTTPConnection
 
 from backend.accounts import tokens
 from backend.accounts.models import Role, User
@@ -81,6 +82,9 @@ POLICY: dict[tuple[str, str], Rule | Public] = {
     ("GET", "/api/sessions/{session_id}/frames/{frame_index}.jpg"): VIEW_OR_OWN,
     # Opens the session's 3D viewer: a view, though it starts a viewer process.
     ("POST", "/api/sessions/{session_id}/scene"): VIEW_OR_OWN,
+    # The 3D viewer through the API's origin: its page, files and websocket (proxied).
+    ("GET", "/api/sessions/{session_id}/scene/{path:path}"): VIEW_OR_OWN,
+    ("GET", "/api/sessions/{session_id}/scene"): VIEW_OR_OWN,  # the viewer's websocket
 }
 
 # Route families decided as a whole (longest prefix wins): every analytics GET is a view,
@@ -102,11 +106,11 @@ def policy_for(method: str, path: str) -> Rule | Public | None:
     return None
 
 
-def _settings(request: Request) -> Settings:
+def _settings(request: HTTPConnection) -> Settings:
     return request.app.state.settings  # type: ignore[no-any-return]
 
 
-def identify(request: Request, db: Session) -> tuple[User | None, str | None]:
+def identify(request: HTTPConnection, db: Session) -> tuple[User | None, str | None]:
     """The signed-in user and how ("bearer" or "cookie"), from a bearer token or the cookie."""
     secret = _settings(request).secret_key
     auth = request.headers.get("authorization", "")
@@ -127,7 +131,7 @@ def identify(request: Request, db: Session) -> tuple[User | None, str | None]:
     return user, via
 
 
-def check_csrf(request: Request) -> None:
+def check_csrf(request: HTTPConnection) -> None:
     """Double submit: the header must equal the cookie, and both must belong to this session."""
     header = request.headers.get(CSRF_HEADER, "")
     cookie = request.cookies.get(CSRF_COOKIE, "")
@@ -138,7 +142,7 @@ def check_csrf(request: Request) -> None:
         raise HTTPException(403, "CSRF token missing or wrong")
 
 
-def _owner_of(db: Session, request: Request) -> tuple[str, int | None] | None:
+def _owner_of(db: Session, request: HTTPConnection) -> tuple[str, int | None] | None:
     """(what, uploader's user id) of the row a route's path names, or None if it names none."""
     params = request.path_params
     if "job_id" in params:
@@ -160,19 +164,21 @@ def _owner_of(db: Session, request: Request) -> tuple[str, int | None] | None:
     return None
 
 
-def _refuse_nul(request: Request) -> None:
+def _refuse_nul(request: HTTPConnection) -> None:
     """No real value holds a NUL character, and PostgreSQL cannot store one in text (a 500)."""
     values = [*request.path_params.values(), *request.query_params.values()]
     if any("\x00" in str(v) for v in values):
         raise HTTPException(422, "parameters may not contain NUL characters")
 
 
-def authorize(request: Request, db: DbSession) -> None:
+def authorize(request: HTTPConnection, db: DbSession) -> None:
     """Sign-in, CSRF and role check for the matched route; sets request.state.user(_id)."""
     _refuse_nul(request)
     route = request.scope.get("route")
     template = getattr(route, "path", request.url.path)
-    rule = policy_for(request.method, template)
+    # a websocket (the 3D view's proxy) has no method: it is a read, decided as a GET
+    method = request.scope.get("method", "GET")
+    rule = policy_for(method, template)
     user, via = identify(request, db)
     request.state.user = user
     request.state.user_id = user.id if user else None
@@ -181,7 +187,7 @@ def authorize(request: Request, db: DbSession) -> None:
         return
     if user is None:
         raise HTTPException(401, "sign in first", headers={"WWW-Authenticate": "Bearer"})
-    if via == "cookie" and request.method in UNSAFE:
+    if via == "cookie" and method in UNSAFE:
         check_csrf(request)
     role = Role(user.role)
     if role is Role.admin:

@@ -84,6 +84,14 @@ class SceneManager:
             self._scenes[session_id] = RunningScene(proc, port)
             return port
 
+    def port_of(self, session_id: str) -> int | None:
+        """The port of the session's scene while it runs (it exits on its own when idle)."""
+        with self._lock:
+            running = self._scenes.get(session_id)
+            if running is None or running.proc.poll() is not None:
+                return None
+            return running.port
+
     def stop_all(self) -> None:
         with self._lock:
             for s in self._scenes.values():

@@ -4,10 +4,10 @@ from __future__ import annotations
 
 from datetime import UTC, datetime
 
-import httpx
 import numpy as np
 import pyarrow as pa
 from fastapi.testclient import TestClient
+from starlette.websockets import WebSocketDisconnect
 
 from backend.api.main import create_app
 from backend.core.settings import Settings
@@ -76,8 +76,26 @@ def test_open_the_3d_scene_of_a_session(settings: Settings) -> None:
         r = client.post("/api/sessions/gt-1/scene", headers=headers)
         assert r.status_code == 200, r.text
         url = r.json()["url"]
-        page = httpx.get(url.replace("testserver", "127.0.0.1"), timeout=10)
+        # the viewer through the API's own origin and sign-in, never a port of its own
+        assert url == "/api/sessions/gt-1/scene/"
+        page = client.get(url, headers=headers)
         assert page.status_code == 200 and "<html" in page.text.lower()
+        import viser
+
+        proto = f"viser-v{viser.__version__}"
+        with client.websocket_connect(url, subprotocols=[proto]) as ws:
+            assert ws.accepted_subprotocol == proto
+            first = ws.receive_bytes()  # the scene's messages arrive through the relay
+            assert len(first) > 0
+        # signed out, neither the page nor the websocket opens
+        client.cookies.clear()
+        assert client.get(url).status_code == 401
+        try:
+            with client.websocket_connect(url, subprotocols=[proto]):
+                raise AssertionError("an anonymous websocket was accepted")
+        except WebSocketDisconnect:
+            pass
+        headers = login_admin(client, settings)
         again = client.post("/api/sessions/gt-1/scene", headers=headers)
         assert again.json()["port"] == r.json()["port"], "a running scene is reused"
         assert client.post("/api/sessions/pending-1/scene", headers=headers).status_code == 409
