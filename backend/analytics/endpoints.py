@@ -93,7 +93,8 @@ def common_filters(
             hours=hours,
             weekdays=weekdays,
             session_ids=session_ids,
-            sources=sources or list(DEFAULT_SOURCES),
+            # real data by default; sessions named by id are shown whatever their source
+            sources=sources or (None if session_ids else list(DEFAULT_SOURCES)),
             tz=tz,
         )
     except ValidationError as exc:

@@ -77,6 +77,9 @@ def test_real_sessions_only_unless_other_sources_are_asked_for(client: TestClien
         "/api/analytics/heatmap", params={"store_id": STORE.slug, "format": "figure"}
     ).json()
     assert "simulated" not in fig["layout"]["title"]["text"]
+    # a session named by id (its own page) is shown whatever its source
+    one = client.get("/api/analytics/dwell", params={"store_id": STORE.slug, "session_ids": "tue"})
+    assert one.json()["sessions"] == 1
 
 
 def test_compare_defaults_to_the_last_seven_days_against_the_seven_before(
