@@ -52,7 +52,7 @@ def _longest_border_run(spec: StoreSpec, cell: float = 0.1, margin: float = 0.3)
     return best * cell
 
 
-LAYOUT_CASES = [("crosswise", 0), ("lshape", 0), *[("random", s) for s in range(6)]]
+LAYOUT_CASES = [("crosswise", 0), ("lshape", 0), *[("random", s) for s in (*range(6), 26)]]
 
 
 @pytest.mark.parametrize(("name", "seed"), LAYOUT_CASES)

@@ -20,7 +20,7 @@ the back/side corridor to the last aisle(s).
 from __future__ import annotations
 
 import itertools
-from dataclasses import asdict, dataclass
+from dataclasses import asdict, dataclass, replace
 
 from backend.stores.spec import Obstacle, StoreSpec, Zone
 from worker.sim import routes
@@ -141,8 +141,20 @@ def random_params(seed: int) -> LayoutParams:
         notch=bool(rng.random() < 0.5),
         department_seed=int(rng.integers(1000)),
     )
-    p.validate()
-    return p
+    # a narrow store (short horizontal aisles) has room for fewer checkouts beside the marginal
+    # area: fewer counters, then no shift, then longer aisles, until the front fits
+    for _ in range(40):
+        try:
+            Layout(p)
+            return p
+        except ValueError:
+            if p.checkouts > 3:
+                p = replace(p, checkouts=p.checkouts - 1)
+            elif p.checkout_shift_m > 0:
+                p = replace(p, checkout_shift_m=0.0)
+            else:
+                p = replace(p, aisle_length_m=round(p.aisle_length_m + 0.5, 1))
+    raise ValueError(f"no plan fits for seed {seed}")  # pragma: no cover
 
 
 def params_for(name: str, seed: int = 0) -> LayoutParams:
