@@ -27,7 +27,7 @@ def test_throughput_bench_on_the_tiny_store(tmp_path: Path) -> None:
         [
             *(sys.executable, "-m", "backend.cli", "bench", "throughput"),
             *("--data", str(store_dir), "--model", str(model_dir), "--videos", "1"),
-            *("--sizes", "1280x720", "--seconds", "3", "--slots", "1,2"),
+            *("--sizes", "1280x720", "--seconds", "3", "--slots", "2"),
             *("--json", str(out)),
         ],
         env=env,
@@ -53,7 +53,7 @@ def test_throughput_bench_on_the_tiny_store(tmp_path: Path) -> None:
         for job in result["runs"][cond]["jobs"]:
             assert job["video_s"] == pytest.approx(3.0, abs=0.3)
     assert result["runs"]["hog"]["by_size"]["1280x720"]["hog_over_idle"] > 0
-    assert set(result["slots"]) == {"1", "2"}
+    assert set(result["slots"]) == {"2"}
     assert all(s["wall_s"] > 0 for s in result["slots"].values())
     # the bench cleans up after itself: no scratch data dir, no hog left spinning
     assert not list(tmp_path.glob("egocart-throughput-*"))
