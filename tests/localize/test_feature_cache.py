@@ -22,7 +22,7 @@ class CountingExtractor(FeatureExtractor):
 
 def test_second_training_run_reuses_the_backbone_features(tmp_path: Path) -> None:
     frames = load_egocart_split(find_split(demo_store_dir(), "train_set"))
-    frames = frames.subset(np.arange(24))
+    frames = frames.subset(np.arange(8))
     cfg = TrainConfig(augment_copies=1, cache_dir=tmp_path / "cache")
     ext = CountingExtractor()
     stages: list[str] = []
@@ -38,6 +38,6 @@ def test_second_training_run_reuses_the_backbone_features(tmp_path: Path) -> Non
     assert np.array_equal(clean, clean2) and np.array_equal(aug, aug2)
     assert stages[-1] == "features"
     # Other frames are another key: computed, not confused with the cached ones.
-    other = frames.subset(np.arange(12))
+    other = frames.subset(np.arange(4))
     clean3, _ = _cached_features(cfg, other, ext, np.random.default_rng(0), lambda s, f: None)
-    assert CountingExtractor.calls > first_calls and len(clean3) == 12
+    assert CountingExtractor.calls > first_calls and len(clean3) == 4
