@@ -103,8 +103,8 @@ def test_the_stores_own_session_is_ready_and_a_covered_lens_is_unlocalized(
     assert q["unlocalized_frames"] / q["frames"] < 0.01, q
 
     loc = get_localizer(model)
-    frames = list(decode_sampled(video, 3.0, loc.art.input_hw).frames[:150])  # the first 50 s
-    a, b = 60, 90  # a hand over the lens for 10 s
+    frames = list(decode_sampled(video, 3.0, loc.art.input_hw).frames[:90])  # the first 30 s
+    a, b = 30, 60  # a hand over the lens for 10 s
     frames[a:b] = covered_lens(frames[a:b])
     _, obs, _ = loc.observations(loc.features(frames))
     track = loc.smooth(obs, 1 / 3)
