@@ -1,4 +1,5 @@
-"""A tiny store end to end: generate it, train its model, localize one of its session videos."""
+"""A tiny store end to end: generate it, train its model, localize one of its session videos
+(store and model shared with the other tests that need them)."""
 
 from __future__ import annotations
 
@@ -13,44 +14,19 @@ from click.testing import CliRunner
 from backend.cli import main
 from backend.stores.spec import StoreSpec
 from backend.trajectories.schema import POINT_SCHEMA
+from tests.browser.stack import demo_model_dir, demo_store_dir
 from worker.localize.geometry import inside_obstacle
 
 pytest.importorskip("worker.sim.cli", reason="the demo-store generator is not in this tree yet")
 
 
-@pytest.fixture(scope="module")
-def tiny_store(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("tiny-store")
-    res = CliRunner().invoke(
-        main, ["demo-store", "generate", "--out", str(out), "--seed", "3", "--preset", "tiny"]
-    )
-    assert res.exit_code == 0, res.output
-    return out
-
-
 @pytest.mark.slow
-def test_trained_tiny_model_localizes_a_session_video(tiny_store: Path, tmp_path: Path) -> None:
-    model = tmp_path / "model"
-    res = CliRunner().invoke(
-        main,
-        [
-            "train",
-            "--store",
-            "tiny",
-            "--data",
-            str(tiny_store),
-            "--out",
-            str(model),
-            "--epochs",
-            "10",
-            "--augment",
-            "1",
-            "--max-frames",
-            "900",
-            "--no-register",
-        ],
-    )
-    assert res.exit_code == 0, res.output
+def test_trained_tiny_model_localizes_a_session_video(tmp_path: Path) -> None:
+    # The tiny store and its model (`egocart train` on it) are generated once and shared with
+    # the crash, bench and browser tests (tests/browser/stack.py caches both by code version).
+    tiny_store = demo_store_dir()
+    model = demo_model_dir(tiny_store)
+    assert model is not None, "`egocart train` failed on the tiny store"
     metrics = json.loads((model / "metrics.json").read_text())
     assert metrics["val"]["posenet"]["pos_mean_m"] is not None
 
