@@ -13,6 +13,8 @@ from backend.accounts.ratelimit import SlidingWindowLimiter
 from backend.accounts.schemas import (
     LoginIn,
     LoginOut,
+    MeOut,
+    PermissionTable,
     TokenIn,
     TokenOut,
     UserCreate,
@@ -21,7 +23,7 @@ from backend.accounts.schemas import (
     UserPatch,
 )
 from backend.api.deps import CurrentUser, DbSession, SettingsDep
-from backend.api.security import CSRF_COOKIE, MAX_DB_INT, SESSION_COOKIE
+from backend.api.security import CSRF_COOKIE, MAX_DB_INT, SESSION_COOKIE, permission_table
 from backend.core.settings import Settings
 
 router = APIRouter(tags=["auth"])
@@ -82,7 +84,7 @@ def login(
     response.set_cookie(
         CSRF_COOKIE, csrf, max_age=int(lifetime), httponly=False, samesite="lax", secure=secure
     )
-    return LoginOut(user=UserOut.model_validate(user), csrf_token=csrf)
+    return LoginOut(user=_me(user), csrf_token=csrf)
 
 
 @router.post("/api/auth/logout", status_code=204)
@@ -95,10 +97,17 @@ def logout(user: CurrentUser, response: Response) -> Response:
     return response
 
 
-@router.get("/api/auth/me", response_model=UserOut)
-def me(user: CurrentUser) -> User:
-    """The signed-in user."""
-    return user
+def _me(user: User) -> MeOut:
+    return MeOut(
+        **UserOut.model_validate(user).model_dump(),
+        permissions=PermissionTable.model_validate(permission_table()),
+    )
+
+
+@router.get("/api/auth/me", response_model=MeOut)
+def me(user: CurrentUser) -> MeOut:
+    """The signed-in user, and which roles may use each part of the product."""
+    return _me(user)
 
 
 @router.post("/api/auth/tokens", response_model=TokenOut, status_code=201)

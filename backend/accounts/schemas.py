@@ -25,8 +25,26 @@ class UserOut(BaseModel):
     role: Role
 
 
+class PermissionTable(BaseModel):
+    """The roles that may use each part of the product (admins may use everything).
+
+    Computed from the API's route policy (`backend.api.security.permission_table`), so the
+    frontend's navigation and "you need the X role" pages never disagree with what the API
+    allows; the frontend's `Permission` type is generated from these field names."""
+
+    view: list[Role]  # dashboards and analytics
+    sessions: list[Role]  # the session list and pages (uploaders: their own)
+    export: list[Role]  # CSV / Parquet exports
+    upload: list[Role]  # uploading session videos
+    setup: list[Role]  # creating stores, plans, zones, onboarding
+
+
+class MeOut(UserOut):
+    permissions: PermissionTable
+
+
 class LoginOut(BaseModel):
-    user: UserOut
+    user: MeOut
     csrf_token: str
 
 

@@ -105,6 +105,27 @@ PREFIX_POLICY: dict[tuple[str, str], Rule] = {
 }
 
 
+# Each part of the product the frontend offers, and the route that decides who may use it: the
+# navigation and the "you need the X role" pages are computed from the same policy as the API.
+PERMISSION_ROUTES: dict[str, tuple[str, str]] = {
+    "view": ("GET", "/api/analytics/"),
+    "sessions": ("GET", "/api/sessions"),
+    "export": ("GET", "/api/analytics/export/"),
+    "upload": ("POST", "/api/videos"),
+    "setup": ("POST", "/api/stores"),
+}
+
+
+def permission_table() -> dict[str, list[Role]]:
+    """Permission -> the roles whose policy lets them call its route (admin always)."""
+    out: dict[str, list[Role]] = {}
+    for name, (method, path) in PERMISSION_ROUTES.items():
+        rule = policy_for(method, path)
+        allowed = set(Role) if isinstance(rule, Public) else {Role.admin, *(rule or {})}
+        out[name] = [r for r in Role if r in allowed]
+    return out
+
+
 def policy_for(method: str, path: str) -> Rule | Public | None:
     """The policy entry of a route template, or None if nobody decided (admins only)."""
     method = "GET" if method == "HEAD" else method

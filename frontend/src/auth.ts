@@ -2,6 +2,7 @@
 // server runs without accounts: everything is shown and no login is asked for.
 import { useEffect, useState } from "preact/hooks";
 import { calls, type Role, type User } from "./api/calls";
+import type { Schemas } from "./api/client";
 import { csrfToken } from "./api/client";
 
 export type Auth =
@@ -64,25 +65,22 @@ export function useAuth(): Auth {
   return a;
 }
 
-const CAN: Record<Permission, Role[]> = {
-  view: ["admin", "manager", "analyst"],
-  // uploaders follow their own sessions (the API limits the list to them)
-  sessions: ["admin", "manager", "analyst", "uploader"],
-  export: ["admin", "analyst"],
-  upload: ["admin", "uploader"],
-  setup: ["admin"],
-};
+/** A part of the product; the names and who may use each come from the API's route policy
+ * (`PermissionTable` in the generated schema, filled by /api/auth/me and the login answer). */
+export type Permission = keyof Schemas["PermissionTable"];
 
-export type Permission = "view" | "sessions" | "export" | "upload" | "setup";
+function allowed(a: Auth, what: Permission): Role[] {
+  return a.state === "user" ? a.user.permissions[what] : ["admin"];
+}
 
 /** The roles that may do something (for "You need the … role" pages). */
-export function rolesFor(what: Permission): Role[] {
-  const others = CAN[what].filter((r) => r !== "admin");
+export function rolesFor(what: Permission, a: Auth = auth): Role[] {
+  const others = allowed(a, what).filter((r) => r !== "admin");
   return others.length ? others : ["admin"];
 }
 
 export function can(a: Auth, what: Permission): boolean {
   if (a.state === "disabled") return true;
   if (a.state !== "user") return false;
-  return CAN[what].includes(a.user.role);
+  return allowed(a, what).includes(a.user.role);
 }

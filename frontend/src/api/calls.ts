@@ -4,7 +4,7 @@
 import { api, load, type Schemas, type Zone } from "./client";
 
 export type Role = Schemas["Role"];
-export type User = Schemas["UserOut"];
+export type User = Schemas["MeOut"];
 export type Frame = Schemas["FrameOut"];
 export type ZoneIn = Schemas["ZoneIn"];
 
