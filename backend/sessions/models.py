@@ -7,9 +7,10 @@ from datetime import datetime
 from typing import Any
 
 from sqlalchemy import JSON, Float, ForeignKey, Integer, String, Text
-from sqlalchemy.orm import Mapped, mapped_column
+from sqlalchemy.orm import Mapped, mapped_column, relationship
 
 from backend.db.base import Base, UTCDateTime, utcnow
+from backend.videos.models import Video
 
 
 class SessionStatus(enum.StrEnum):
@@ -48,3 +49,14 @@ class CartSession(Base):
     created_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow)
     updated_at: Mapped[datetime] = mapped_column(UTCDateTime, default=utcnow, onupdate=utcnow)
     ingested_at: Mapped[datetime | None] = mapped_column(UTCDateTime)
+    # The uploaded video this session came from (None for simulated / ground-truth sessions),
+    # loaded with the session so lists can name the file without one query per row.
+    video: Mapped[Video | None] = relationship(lazy="selectin", viewonly=True)
+
+    @property
+    def file_name(self) -> str | None:
+        return self.video.original_name if self.video is not None else None
+
+    @property
+    def file_size_bytes(self) -> int | None:
+        return self.video.size_bytes if self.video is not None else None

@@ -13,6 +13,8 @@ class SessionOut(BaseModel):
     id: str
     store_id: str
     video_id: str | None
+    file_name: str | None = None  # the uploaded file's name (None: not from an upload)
+    file_size_bytes: int | None = None
     model_version_id: int | None
     source: str
     status: str

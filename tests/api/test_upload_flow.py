@@ -94,6 +94,13 @@ def test_upload_streams_to_disk_with_checksum_and_dedupes(
     assert again.json()["video"]["id"] == body["video"]["id"]
     assert len(client.get("/api/videos").json()) == 1
     assert len(client.get("/api/jobs").json()) == 1
+    # the session list and page name the file it came from, with its size
+    listed = client.get("/api/sessions").json()
+    assert [(x["file_name"], x["file_size_bytes"]) for x in listed] == [
+        ("aisle.mp4", video.stat().st_size)
+    ]
+    one = client.get(f"/api/sessions/{listed[0]['id']}").json()
+    assert one["file_name"] == "aisle.mp4"
 
 
 def test_upload_rejections_are_clear_and_leave_nothing(

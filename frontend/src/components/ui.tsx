@@ -71,6 +71,11 @@ export function fmtDate(iso: string | null | undefined): string {
   return d.toLocaleString(undefined, { dateStyle: "medium", timeStyle: "short", timeZone: "UTC" }) + " UTC";
 }
 
+/** A file size in MB with one decimal. */
+export function fmtMB(n: number | null | undefined): string {
+  return n == null ? "—" : `${(n / 1e6).toFixed(1)} MB`;
+}
+
 export function fmtNum(x: number | null | undefined, digits = 1, unit = ""): string {
   if (x == null || !isFinite(x)) return "—";
   return `${x.toLocaleString(undefined, { maximumFractionDigits: digits, minimumFractionDigits: digits })}${unit}`;

@@ -5,7 +5,7 @@ import { can, useAuth } from "../auth";
 import { useLoad, useStores } from "../stores";
 import { FloorPlan } from "../components/FloorPlan";
 import { ExportLinks } from "../components/ExportLinks";
-import { Empty, ErrorBox, Link, Loading, Panel, StatusBadge, fmtDate, fmtDuration, fmtNum, fmtPct } from "../components/ui";
+import { Empty, ErrorBox, Link, Loading, Panel, StatusBadge, fmtDate, fmtDuration, fmtMB, fmtNum, fmtPct } from "../components/ui";
 import { reviewReason, sessionQuality } from "./Sessions";
 
 const LIVE = new Set(["pending", "processing", "written"]);
@@ -58,6 +58,14 @@ export function SessionPage({ id }: { id: string }) {
           <dt>Store</dt>
           <dd>{store?.name ?? session.store_id}</dd>
         </div>
+        {session.file_name && (
+          <div>
+            <dt>File</dt>
+            <dd data-testid="session-file">
+              {session.file_name} <span class="muted">({fmtMB(session.file_size_bytes)})</span>
+            </dd>
+          </div>
+        )}
         <div>
           <dt>Started</dt>
           <dd>{fmtDate(session.start_ts)}</dd>

@@ -4,7 +4,7 @@ import { ClientCsv } from "../components/ExportLinks";
 import { navigate, useLocation } from "../router";
 import { SOURCES } from "../filters";
 import { useLoad, useStores } from "../stores";
-import { Empty, ErrorBox, Link, Loading, StatusBadge, fmtDate, fmtDuration, fmtNum } from "../components/ui";
+import { Empty, ErrorBox, Link, Loading, StatusBadge, fmtDate, fmtDuration, fmtMB, fmtNum } from "../components/ui";
 
 const PAGE = 50;
 const STATUSES = ["", "pending", "processing", "written", "ready", "needs_review", "failed"];
@@ -111,6 +111,7 @@ export function SessionsPage() {
                 <tr>
                   <th scope="col">Session</th>
                   <th scope="col">Status</th>
+                  <th scope="col">File</th>
                   <th scope="col">Store</th>
                   <th scope="col">Started</th>
                   <th scope="col" class="num">Duration</th>
@@ -133,6 +134,10 @@ export function SessionsPage() {
                       {s.status === "needs_review" && reviewReason(s) && (
                         <div class="warning-text small">{reviewReason(s)}</div>
                       )}
+                    </td>
+                    <td data-testid="session-file">
+                      {s.file_name ?? <span class="muted">{s.source === "localized" ? "—" : "no upload"}</span>}
+                      {s.file_size_bytes != null && <div class="muted small">{fmtMB(s.file_size_bytes)}</div>}
                     </td>
                     <td>{storeName(s.store_id)}</td>
                     <td>{fmtDate(s.start_ts)}</td>

@@ -3,7 +3,7 @@ import { api, errorText, type Job, type Store } from "../api/client";
 import { uploadVideo } from "../api/upload";
 import { can, useAuth } from "../auth";
 import { useStores } from "../stores";
-import { Empty, ErrorBox, Link, Loading, Panel, StatusBadge, fmtDate } from "../components/ui";
+import { Empty, ErrorBox, Link, Loading, Panel, StatusBadge, fmtDate, fmtMB } from "../components/ui";
 
 type Phase = "waiting" | "uploading" | "retrying" | "processing" | "done" | "failed";
 
@@ -53,9 +53,7 @@ function stageText(job: Job): string {
   return STAGE_WORDS[job.stage] ?? job.stage.replace(/_/g, " ");
 }
 
-function mb(n: number): string {
-  return `${(n / 1e6).toFixed(1)} MB`;
-}
+const mb = (n: number): string => fmtMB(n);
 
 export function UploadPage() {
   const stores = useStores();
