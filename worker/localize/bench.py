@@ -28,6 +28,7 @@ def _split_for(data: Path, condition: str) -> Path | None:
 
 def evaluate_condition(loc: Any, frames: Any, dt: float) -> tuple[list[dict[str, Any]], int]:
     """Every method on every run of a split; one row dict per method."""
+    from backend.domain.zones import zone_of_points
     from worker.localize.backbone import retrieval_embedding
     from worker.localize.metrics import oracle_nearest, summarize
     from worker.localize.retrieval import nn_temporal, resolve_temporal
@@ -64,7 +65,7 @@ def evaluate_condition(loc: Any, frames: Any, dt: float) -> tuple[list[dict[str,
         secs["temporal"] += time.perf_counter() - t
         add("tmp_xy", txy)
         add("tmp_uv", tuv)
-        add("tmp_z", loc.grid.zone_at(txy))
+        add("tmp_z", zone_of_points(loc.art.store, txy))
         t = time.perf_counter()
         pose = loc.art.pose.predict(f)
         dt_head = time.perf_counter() - t
@@ -72,7 +73,7 @@ def evaluate_condition(loc: Any, frames: Any, dt: float) -> tuple[list[dict[str,
         secs["zone"] += dt_head
         add("reg_xy", pose.xy)
         add("reg_uv", pose.uv)
-        add("reg_z", loc.grid.zone_at(pose.xy))
+        add("reg_z", zone_of_points(loc.art.store, pose.xy))
         add("cls_z", pose.zone_prob.argmax(1))
         t = time.perf_counter()
         _, obs, _ = loc.observations(f)
