@@ -15,7 +15,11 @@ from backend.api.security import owner_scope
 from backend.sessions import service
 from backend.sessions.models import CartSession, SessionStatus
 from backend.sessions.schemas import SessionOut, TrajectoryOut
-from backend.sessions.trajectory import trajectory_columns, trajectory_csv
+from backend.sessions.trajectory import (
+    trajectory_columns,
+    trajectory_columns_from_file,
+    trajectory_csv,
+)
 
 router = APIRouter(prefix="/api/sessions", tags=["sessions"])
 SESSION_ID = re.compile(r"[A-Za-z0-9_-]{1,64}")
@@ -86,10 +90,21 @@ def include_session(
 
 
 @router.get("/{session_id}/trajectory", response_model=TrajectoryOut)
-def get_trajectory(session_id: str, db: DbSession, analytics: Analytics) -> TrajectoryOut:
-    """The session's localized points (x, y in metres, heading, zone, uncertainty)."""
-    s = _ready(db, session_id)
-    cols = trajectory_columns(analytics, session_id)
+def get_trajectory(
+    session_id: str, db: DbSession, analytics: Analytics, settings: SettingsDep
+) -> TrajectoryOut:
+    """The session's localized points (x, y in metres, heading, zone, uncertainty). A session
+    held for review is read from its file, so it can be checked before it is included; it
+    stays out of analytics and exports."""
+    s = db.get(CartSession, session_id)
+    if s is not None and s.status == SessionStatus.needs_review.value and s.trajectory_path:
+        path = settings.data_dir / s.trajectory_path
+        if not path.is_file():
+            raise HTTPException(409, "the trajectory file of this session is missing")
+        cols = trajectory_columns_from_file(analytics, path, session_id)
+    else:
+        s = _ready(db, session_id)
+        cols = trajectory_columns(analytics, session_id)
     if cols is None:
         raise HTTPException(409, f"session {session_id!r} has no points in analytics")
     return TrajectoryOut(

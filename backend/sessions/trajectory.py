@@ -5,6 +5,7 @@ from __future__ import annotations
 import csv
 import io
 from collections.abc import Iterator
+from pathlib import Path
 from typing import Any
 
 from backend.analytics.db import AnalyticsDB
@@ -19,6 +20,23 @@ def trajectory_columns(analytics: AnalyticsDB, session_id: str) -> dict[str, lis
     with analytics.cursor() as cur:
         rel = cur.execute(POINT_SQL, [session_id])
         rows = rel.fetchall()
+    if not rows:
+        return None
+    cols = list(zip(*rows, strict=True))
+    return {name: list(values) for name, values in zip(COLUMNS, cols, strict=True)}
+
+
+def trajectory_columns_from_file(
+    analytics: AnalyticsDB, path: Path, session_id: str
+) -> dict[str, list[Any]] | None:
+    """The points of a session that is not in analytics (held for review) from its Parquet
+    file, in the same columns as `trajectory_columns`; None if the file has none of its points."""
+    sql = (
+        f"SELECT {', '.join(COLUMNS)} FROM read_parquet(?) WHERE session_id = ? "
+        "ORDER BY frame_index"
+    )
+    with analytics.cursor() as cur:
+        rows = cur.execute(sql, [str(path), session_id]).fetchall()
     if not rows:
         return None
     cols = list(zip(*rows, strict=True))

@@ -7,66 +7,19 @@ administrator can); a session the localizer placed well is ready, with its quali
 from __future__ import annotations
 
 import time
-from datetime import UTC, datetime
 from typing import Any
 
 import numpy as np
-import pyarrow as pa
 from fastapi.testclient import TestClient
 
 from backend.core.settings import Settings
-from backend.db.session import session_scope
-from backend.domain.quality import UNLOCALIZED_SIGMA_M
-from backend.sessions.models import CartSession, SessionStatus
-from backend.trajectories.schema import POINT_SCHEMA, write_parquet_atomic
 from tests.accounts.helpers import STORE_ID, admin_bearer, api, bearer, make_store, make_users
-
-START = datetime(2026, 3, 2, 9, 0, tzinfo=UTC)
+from tests.support.written import write_session
 
 
 def _localized(settings: Settings, sid: str, n: int, unlocalized: int) -> None:
     """A written localized session of n frames whose last `unlocalized` frames were not placed."""
-    t = np.arange(n) / 3.0
-    zone = (np.linspace(1, 9, n) >= 5).astype(np.int16)
-    sigma = np.full(n, 0.4, np.float32)
-    conf = np.full(n, 0.9, np.float32)
-    zone[n - unlocalized :] = -1
-    sigma[n - unlocalized :] = UNLOCALIZED_SIGMA_M
-    conf[n - unlocalized :] = 0.0
-    table = pa.table(
-        {
-            "session_id": [sid] * n,
-            "store_id": [STORE_ID] * n,
-            "frame_index": np.arange(n, dtype=np.int32),
-            "t": t,
-            "ts": pa.array([START.timestamp() * 1e6 + s * 1e6 for s in t], pa.int64()).cast(
-                pa.timestamp("us", tz="UTC")
-            ),
-            "x": np.linspace(1, 9, n, dtype=np.float32),
-            "y": np.full(n, 4, np.float32),
-            "u": np.ones(n, np.float32),
-            "v": np.zeros(n, np.float32),
-            "heading_deg": np.zeros(n, np.float32),
-            "zone_id": zone,
-            "zone_confidence": conf,
-            "position_sigma_m": sigma,
-            "source": ["localized"] * n,
-        }
-    ).cast(POINT_SCHEMA)
-    path = write_parquet_atomic(table, settings.trajectories_dir / f"{sid}.parquet")
-    with session_scope(settings.sqlalchemy_url) as db:
-        db.add(
-            CartSession(
-                id=sid,
-                store_id=STORE_ID,
-                source="localized",
-                status=SessionStatus.written.value,
-                start_ts=START,
-                duration_s=float(t[-1]),
-                frames=n,
-                trajectory_path=str(path.relative_to(settings.data_dir)),
-            )
-        )
+    write_session(settings, sid, STORE_ID, n, unlocalized=unlocalized)
 
 
 def _wait_status(client: TestClient, sid: str, headers: dict[str, str]) -> dict[str, Any]:
@@ -115,7 +68,12 @@ def test_a_session_that_does_not_look_like_the_store_waits_for_an_admin(
         assert held["ingested_at"] is None
         # held out of analytics: only the good session counts
         assert _sessions_in_analytics(client, manager) == 1
-        assert client.get("/api/sessions/wrong-store/trajectory", headers=admin).status_code == 409
+        # its trajectory can be looked at before it is included, but not exported
+        held_traj = client.get("/api/sessions/wrong-store/trajectory", headers=manager)
+        assert held_traj.status_code == 200, held_traj.text
+        assert held_traj.json()["n"] == 100 and held_traj.json()["zone_id"].count(-1) == 82
+        csv = client.get("/api/sessions/wrong-store/trajectory.csv", headers=admin)
+        assert csv.status_code == 409
         listed = client.get(
             "/api/sessions", params={"status": "needs_review"}, headers=manager
         ).json()

@@ -11,25 +11,21 @@ import hashlib
 import subprocess
 import sys
 import time
-from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-import pyarrow as pa
 import pytest
 from fastapi.testclient import TestClient
 from sqlalchemy import func, select
 
 from backend.core.settings import Settings
 from backend.db.session import session_scope
-from backend.domain.trajectory import POINT_SCHEMA, write_parquet_atomic
 from backend.jobs.models import Job
-from backend.sessions.models import CartSession, SessionStatus
 from backend.videos.models import Video
 from tests.accounts.helpers import STORE_ID, admin_bearer, api, bearer
 from tests.conftest import settings_env
 from tests.security import hostile
+from tests.support.written import write_session
 
 # Refused at upload: (status, words in the message).
 AT_UPLOAD = {
@@ -56,43 +52,10 @@ LIKE_GOOD: dict[str, str] = {}
 
 def _bystander(settings: Settings) -> tuple[str, str]:
     """A ground-truth session already in the store; returns (id, sha256 of its file)."""
-    sid, n = "gt-bystander", 30
-    t = np.arange(n) / 3.0
-    start = datetime(2026, 3, 2, 9, 0, tzinfo=UTC)
-    table = pa.table(
-        {
-            "session_id": [sid] * n,
-            "store_id": [STORE_ID] * n,
-            "frame_index": np.arange(n, dtype=np.int32),
-            "t": t,
-            "ts": pa.array([start.timestamp() * 1e6 + s * 1e6 for s in t], pa.int64()).cast(
-                pa.timestamp("us", tz="UTC")
-            ),
-            "x": np.linspace(1, 9, n, dtype=np.float32),
-            "y": np.full(n, 4, np.float32),
-            "u": np.ones(n, np.float32),
-            "v": np.zeros(n, np.float32),
-            "heading_deg": np.zeros(n, np.float32),
-            "zone_id": (np.linspace(1, 9, n) >= 5).astype(np.int16),
-            "zone_confidence": np.ones(n, np.float32),
-            "position_sigma_m": np.zeros(n, np.float32),
-            "source": ["ground_truth"] * n,
-        }
-    ).cast(POINT_SCHEMA)
-    path = write_parquet_atomic(table, settings.trajectories_dir / f"{sid}.parquet")
-    with session_scope(settings.sqlalchemy_url) as db:
-        db.add(
-            CartSession(
-                id=sid,
-                store_id=STORE_ID,
-                source="ground_truth",
-                status=SessionStatus.written.value,
-                start_ts=start,
-                duration_s=float(t[-1]),
-                frames=n,
-                trajectory_path=str(path.relative_to(settings.data_dir)),
-            )
-        )
+    sid = "gt-bystander"
+    path = write_session(
+        settings, sid, STORE_ID, 30, source="ground_truth", sigma_m=0.0, confidence=1.0
+    )
     return sid, hashlib.sha256(path.read_bytes()).hexdigest()
 
 

@@ -99,13 +99,17 @@ export function SessionPage({ id }: { id: string }) {
           <span class="spinner" aria-hidden="true" /> The video is still being processed; this page updates by itself.
         </p>
       )}
-      {session.status === "ready" && store && <SessionBody session={session} store={store} />}
-      {session.status === "ready" && !store && stores.state !== "loading" && (
+      {VIEWABLE.has(session.status) && store && <SessionBody session={session} store={store} />}
+      {VIEWABLE.has(session.status) && !store && stores.state !== "loading" && (
         <ErrorBox message={`The session's store “${session.store_id}” is not available.`} />
       )}
     </div>
   );
 }
+
+/** Statuses whose trajectory can be looked at: ready, and held for review (checked before an
+ * administrator includes it; it is not in the dashboard or exports). */
+const VIEWABLE = new Set(["ready", "needs_review"]);
 
 function QualityFacts({ session }: { session: Session }) {
   const q = sessionQuality(session);
@@ -204,7 +208,7 @@ function SessionBody({ session, store }: { session: Session; store: Store }) {
           id="trajectory-panel"
           actions={
             <>
-              {can(auth, "export") && (
+              {can(auth, "export") && session.status === "ready" && (
                 <a class="button" href={`/api/sessions/${encodeURIComponent(session.id)}/trajectory.csv`} download>
                   Trajectory CSV
                 </a>
