@@ -40,6 +40,10 @@ BENCHES: dict[str, tuple[str, str]] = {
     ),
     "analytics": ("backend.analytics.bench:bench_analytics", "Analytics latency vs pandas."),
     "load": ("backend.loadtest.bench:bench_load", "Concurrent dashboard users and uploads."),
+    "first-paint": (
+        "backend.loadtest.first_paint:bench_first_paint",
+        "Dashboard first paint after sign-in (Chromium) vs the same API calls alone.",
+    ),
     "throughput": (
         "worker.throughput:bench_throughput",
         "Localize-job wall time per video minute, per stage, idle and beside a CPU hog.",

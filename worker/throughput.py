@@ -16,21 +16,20 @@ from __future__ import annotations
 
 import itertools
 import json
-import multiprocessing as mp
 import os
 import shutil
 import subprocess
 import sys
 import tempfile
 import time
-from collections.abc import Iterator
-from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import click
 import cv2
+
+from backend.loadtest.hog import cpu_hog
 
 # "face blur" is the wait for the playback frames after localization: blurring runs on a thread
 # beside decoding, inference and smoothing, and only what is left then adds to the job's time.
@@ -75,27 +74,6 @@ def reencode(src: Path, dest: Path, size: tuple[int, int], seconds: float) -> fl
     if n == 0:
         raise click.ClickException(f"{src}: no frame decoded")
     return n / fps
-
-
-def _spin() -> None:
-    while True:
-        pass
-
-
-@contextmanager
-def cpu_hog(processes: int) -> Iterator[list[int]]:
-    """`processes` busy-looping processes at normal priority while the block runs."""
-    ctx = mp.get_context("spawn")
-    procs = [ctx.Process(target=_spin, daemon=True) for _ in range(processes)]
-    for p in procs:
-        p.start()
-    try:
-        yield [p.pid for p in procs if p.pid is not None]
-    finally:
-        for p in procs:
-            p.terminate()
-        for p in procs:
-            p.join(timeout=10)
 
 
 def _scratch(root: Path, store_dir: Path, model_dir: Path, name: str):  # type: ignore[no-untyped-def]

@@ -16,6 +16,7 @@ from playwright.sync_api import (
     sync_playwright,
 )
 
+from backend.loadtest.first_paint import CHROMIUM, CHROMIUM_ARGS
 from tests.browser.stack import (
     Stack,
     demo_model_dir,
@@ -26,17 +27,6 @@ from tests.browser.stack import (
 )
 from tests.conftest import REPO
 
-CHROMIUM = "/usr/bin/chromium"
-CHROMIUM_ARGS = [
-    "--headless",
-    "--no-sandbox",
-    "--disable-gpu",
-    "--disable-quic",
-    "--no-first-run",
-    "--disable-background-networking",
-    "--disable-component-update",
-    "--disable-sync",
-]
 SHOTS = REPO / "test-artifacts" / "screenshots"
 DESKTOP = ViewportSize(width=1280, height=800)
 TABLET = ViewportSize(width=820, height=1180)

@@ -50,12 +50,28 @@ def demo_store_dir() -> Path:
     """The tiny demo store (store.json, plans, one session video), generated once and cached."""
     out = CACHE / f"store-tiny-seed1-{_code_key('worker/sim')}"
     if not (out / "manifest.json").is_file():
-        tmp = out.with_name(out.name + ".tmp")
-        shutil.rmtree(tmp, ignore_errors=True)
+        tmp = _own_tmp(out)
         _egocart("demo-store", "generate", "--out", str(tmp), "--preset", "tiny", "--seed", "1")
-        shutil.rmtree(out, ignore_errors=True)
-        tmp.rename(out)
+        _publish(tmp, out)
     return out
+
+
+def _own_tmp(out: Path) -> Path:
+    """A build folder of this process only: two test runs sharing the cache (two checkouts, or
+    a rerun beside a run) once deleted each other's half-written store under one `.tmp` name."""
+    tmp = out.with_name(f"{out.name}.tmp-{os.getpid()}")
+    shutil.rmtree(tmp, ignore_errors=True)
+    return tmp
+
+
+def _publish(tmp: Path, out: Path) -> None:
+    """Move a finished build into place; if another process got there first, keep theirs."""
+    try:
+        tmp.rename(out)
+    except OSError:
+        if not out.is_dir():
+            raise
+        shutil.rmtree(tmp, ignore_errors=True)
 
 
 def demo_model_dir(store_dir: Path) -> Path | None:
@@ -63,17 +79,16 @@ def demo_model_dir(store_dir: Path) -> Path | None:
     key = _code_key("worker/localize", "worker/train")
     out = CACHE / f"model-{store_dir.name}-{key}"
     if not (out / "metrics.json").is_file():
-        tmp = out.with_name(out.name + ".tmp")
-        shutil.rmtree(tmp, ignore_errors=True)
+        tmp = _own_tmp(out)
         # few epochs: the browser story needs a finished session, not the best accuracy
         args = ["train", "--store", STORE_ID, "--data", str(store_dir), "--epochs", "8"]
         args += ["--augment", "1", "--out", str(tmp), "--no-register"]
         try:
             _egocart(*args, env={**os.environ, "EGOCART_DATA_DIR": str(CACHE / "train-data")})
         except (subprocess.CalledProcessError, subprocess.TimeoutExpired):
+            shutil.rmtree(tmp, ignore_errors=True)
             return None
-        shutil.rmtree(out, ignore_errors=True)
-        tmp.rename(out)
+        _publish(tmp, out)
     return out
 
 

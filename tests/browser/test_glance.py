@@ -11,8 +11,9 @@ from pathlib import Path
 
 import pytest
 from PIL import Image
-from playwright.sync_api import BrowserContext, Page, expect
+from playwright.sync_api import Browser, BrowserContext, Page, expect
 
+from backend.loadtest.first_paint import api_only_once, first_paint_once
 from tests.browser.conftest import login
 from tests.browser.stack import Stack
 from tests.conftest import REPO
@@ -228,47 +229,31 @@ def test_the_heatmap_lies_on_walkable_floor_and_answers_a_hover(page: Page) -> N
     assert focusable == 0
 
 
-def test_first_paint_after_login(context: BrowserContext, stack: Stack) -> None:
-    """Sign in to the heatmap drawn on demo-like data (60 simulated sessions): the dashboard's own
-    part (after the login answer, which is password hashing) under 1.5 s, the stores and the
-    heatmap requested first."""
+def test_first_paint_after_login(browser: Browser, context: BrowserContext, stack: Stack) -> None:
+    """Sign in to the heatmap drawn on demo-like data (60 simulated sessions) with the
+    first-paint bench's own measurement: the stores and the heatmap are requested first and
+    alone, the panels below follow, and every step is timed from the login answer."""
     warm = context.new_page()
     login(warm, stack.url, "manager")
     _ingested(warm)
     warm.close()
-    context.clear_cookies()
-    page = context.new_page()
-    page.goto(
-        "/login?next=" + f"/dashboard%3Fstore_id%3Ddemo%26sources%3D{ALL.replace(',', '%2C')}"
+    run = first_paint_once(
+        browser,
+        stack.url,
+        "manager",
+        "demo-manager-pass",
+        f"/dashboard?store_id=demo&sources={ALL}",
     )
-    page.get_by_label("User name").fill("manager")
-    page.get_by_label("Password").fill("demo-manager-pass")
-    calls: list[str] = []
-    signed_in: list[float] = []
-    page.on("request", lambda r: "/api/" in r.url and calls.append(r.url.split("?")[0]))
-    page.on(
-        "requestfinished",
-        lambda r: r.url.endswith("/api/auth/login") and signed_in.append(time.perf_counter()),
-    )
-    t0 = time.perf_counter()
-    page.get_by_role("button", name="Sign in").click()
-    expect(page.get_by_test_id("heatmap-layer")).to_be_visible(timeout=30_000)
-    t1 = time.perf_counter()
-    before_paint = list(calls)
-    expect(page.get_by_test_id("dwell-chart")).to_have_attribute("data-ready", "1", timeout=60_000)
-    expect(page.get_by_test_id("compare-cards")).to_be_visible(timeout=30_000)
-    t2 = time.perf_counter()
+    api = api_only_once(stack.url, "manager", "demo-manager-pass", run.heatmap_url)
     print(
-        f"first paint {t1 - t0:.2f} s from the click, {t1 - signed_in[0]:.2f} s from the login"
-        f" answer; all panels {t2 - t0:.2f} s; {len(calls)} API calls; load {Path('/proc/loadavg').read_text()}"
+        f"first paint {run.first_paint_s:.2f} s from the login answer (API alone {api:.3f} s);"
+        f" all panels {run.all_panels_s:.2f} s; {run.api_calls} API calls;"
+        f" load {Path('/proc/loadavg').read_text()}"
     )
     # the heatmap's request goes first and alone; the other panels follow once it is drawn
-    assert [c.rsplit("/api/", 1)[1] for c in before_paint[:3]] == [
-        "auth/login",
-        "stores",
-        "analytics/heatmap",
-    ], before_paint
-    # How long it takes is printed above, not asserted: wall-clock limits in tests fail on a busy
-    # machine (1.77 s from the login answer in one CI run at load 1.9, under 1.5 s in others).
-    # Timing belongs to a bench that compares with a baseline in the same run.
-    assert signed_in and t1 > signed_in[0]
+    assert run.calls_before_paint[:3] == ["auth/login", "stores", "analytics/heatmap"], run
+    assert "simulated" in run.heatmap_url  # the page asked for what its URL says
+    # How long it takes is printed, not asserted: wall-clock limits in tests fail on a busy
+    # machine. `egocart bench first-paint` measures it against the API alone in one run.
+    assert 0 < run.stores_s <= run.first_paint_s <= run.all_panels_s
+    assert run.api_calls > 3 and api > 0
