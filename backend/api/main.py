@@ -31,6 +31,7 @@ ROUTERS = [
     "backend.stores.endpoints",
     "backend.videos.endpoints",
     "backend.mapping.endpoints",
+    "backend.modelversions.endpoints",
     "backend.jobs.endpoints",
     "backend.sessions.endpoints",
     "backend.scenes.endpoints",

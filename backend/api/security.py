@@ -91,7 +91,12 @@ POLICY: dict[tuple[str, str], Rule | Public] = {
     ("POST", "/api/stores/{store_id}/mapping-videos/{video_id}/map"): ADMIN_ONLY,
     ("GET", "/api/stores/{store_id}/mapping"): VIEW_AND_UPLOADER,
     ("POST", "/api/stores/{store_id}/mapping/pieces/{piece_id}/points"): ADMIN_ONLY,
+    ("POST", "/api/stores/{store_id}/mapping/pieces/{piece_id}/transform"): ADMIN_ONLY,
     ("POST", "/api/stores/{store_id}/mapping/accept"): ADMIN_ONLY,
+    # A store's model versions with their validation figures: seen with the store, switched
+    # by admins (the mapping page gates its button on "setup", so the rule must be the same).
+    ("GET", "/api/stores/{store_id}/models"): VIEW_AND_UPLOADER,
+    ("POST", "/api/stores/{store_id}/models/{version}/activate"): ADMIN_ONLY,
     # The 3D viewer through the API's origin: its page, files and websocket (proxied).
     ("GET", "/api/sessions/{session_id}/scene/{path:path}"): VIEW_OR_OWN,
     ("GET", "/api/sessions/{session_id}/scene"): VIEW_OR_OWN,  # the viewer's websocket

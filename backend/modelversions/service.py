@@ -60,6 +60,6 @@ def list_model_versions(db: Session, *, store_id: str) -> list[ModelVersion]:
         db.execute(
             select(ModelVersion)
             .where(ModelVersion.store_id == store_id)
-            .order_by(ModelVersion.created_at.desc())
+            .order_by(ModelVersion.created_at.desc(), ModelVersion.id.desc())
         ).scalars()
     )

@@ -81,6 +81,7 @@ def _fill(path: str, upload: dict[str, Any], users: dict[str, int]) -> str:
         "fmt": "csv",
         "frame_index": "0",
         "piece_id": "trip.0",
+        "version": "v1",
     }
 
     def one(m: re.Match[str]) -> str:
