@@ -34,7 +34,7 @@ class Piece:
 class Placement:
     R: np.ndarray
     t: np.ndarray
-    method: str  # "entrance" | "chain" | "search" | "points"
+    method: str  # "entrance" | "chain" | "search" | "points" | "moved" (the admin's drag/turn)
     cost: float
     blocked_frac: float
     scan_m: float
@@ -73,14 +73,68 @@ def fit_points(piece: Piece, pairs: list[tuple[int, float, float]]) -> Placement
 
 
 def blocked_share(spec: StoreSpec, xy: np.ndarray) -> float:
-    """Share of plan points inside an obstacle of the plan (exact polygons, no margin)."""
+    """Share of plan points inside an obstacle of the plan (exact polygons, no margin) or off
+    the plan (as the worker's grid counts them: a cart cannot be outside the store)."""
     xy = np.asarray(xy, np.float64).reshape(-1, 2)
     if len(xy) == 0:
         return float("nan")
-    inside = np.zeros(len(xy), bool)
+    inside = (
+        (xy[:, 0] < 0) | (xy[:, 1] < 0) | (xy[:, 0] > spec.width_m) | (xy[:, 1] > spec.height_m)
+    )
     for ob in spec.obstacles:
         inside |= points_in_polygon(xy[:, 0], xy[:, 1], ob.polygon)
     return float(inside.mean())
+
+
+@dataclass(frozen=True)
+class Nudge:
+    """The admin's direct correction of a placed piece on the plan: mirror (left-right, about the
+    vertical line through the centre), then turn by ``rotate_deg`` (counter-clockwise, plan
+    frame) about the centre, then shift by (dx, dy) metres. The centre is the piece's path
+    centroid on the plan before the nudge."""
+
+    dx: float = 0.0
+    dy: float = 0.0
+    rotate_deg: float = 0.0
+    mirror: bool = False
+
+    def matrix(self, centre: np.ndarray) -> np.ndarray:
+        """The nudge as a 3x3 homogeneous plan -> plan transform."""
+        th = math.radians(self.rotate_deg)
+        c, s = math.cos(th), math.sin(th)
+        A = np.array([[c, -s], [s, c]]) @ np.diag([-1.0 if self.mirror else 1.0, 1.0])
+        centre = np.asarray(centre, np.float64)
+        out = np.eye(3)
+        out[:2, :2] = A
+        out[:2, 2] = centre - A @ centre + np.array([self.dx, self.dy])
+        return out
+
+
+def placement_matrix(pl: dict[str, Any]) -> np.ndarray:
+    """A stored placement (``R`` may hold a scale or a mirror, ``t``) as a 3x3 transform."""
+    out = np.eye(3)
+    out[:2, :2] = np.asarray(pl["R"], np.float64)
+    out[:2, 2] = np.asarray(pl["t"], np.float64)
+    return out
+
+
+def nudge_placement(xy: np.ndarray, pl: dict[str, Any], nudge: Nudge) -> tuple[np.ndarray, ...]:
+    """Compose a nudge with a placement: (R, t) of nudge o placement, about the path centroid."""
+    M = placement_matrix(pl)
+    placed = np.asarray(xy, np.float64) @ M[:2, :2].T + M[:2, 2]
+    N = nudge.matrix(placed.mean(0)) @ M
+    return N[:2, :2], N[:2, 2]
+
+
+def points_residual(piece: Piece, R: np.ndarray, t: np.ndarray, points: list[Any]) -> float:
+    """Mean distance (m) of the placed keyframes to the admin's (frame, x, y) points (NaN: none)."""
+    idx = {int(f): i for i, f in enumerate(piece.frames)}
+    use = [(idx[int(f)], x, y) for f, x, y in points if int(f) in idx]
+    if not use:
+        return float("nan")
+    P = np.array([piece.xy[i] for i, _x, _y in use]) @ R.T + t
+    Q = np.array([[x, y] for _i, x, y in use], np.float64)
+    return float(np.mean(np.linalg.norm(P - Q, axis=1)))
 
 
 def placement_json(p: Placement | None) -> dict[str, Any] | None:
@@ -133,4 +187,38 @@ def set_points(
             d["placement"] = out
             d["status"] = "placed"
             return d
+    raise KeyError(f"no piece {piece_id!r} in the placement")
+
+
+def nudge_piece(
+    doc: dict[str, Any], piece_id: str, nudge: Nudge, spec: StoreSpec | None = None
+) -> dict[str, Any]:
+    """The admin's drag / turn / mirror of a piece on the plan, composed with where it is now
+    (its placement, else the worker's best candidate), scored like the admin's points are: the
+    share of keyframes inside an obstacle of the plan (``blocked_share``) and the residual to the
+    admin's points if it was placed by points. The worker's search scores (cost, depth against
+    shelves, margin) belonged to the pose it found and are cleared."""
+    for d in doc["pieces"]:
+        if d["id"] != piece_id:
+            continue
+        current = d.get("placement") or d.get("candidate")
+        if current is None:
+            raise ValueError(
+                f"piece {piece_id!r} has no position on the plan yet (no depth scale): "
+                "place it with two points first"
+            )
+        piece = piece_from_doc(d)
+        R, t = nudge_placement(piece.xy, current, nudge)
+        points = current.get("points") or []
+        nan = float("nan")
+        pl = Placement(R, t, "moved", nan, nan, nan, nan, points_residual(piece, R, t, points))
+        if spec is not None:
+            pl.blocked_frac = blocked_share(spec, pl.apply(piece.xy, piece.uv)[0])
+        out = placement_json(pl)
+        assert out is not None
+        if points:
+            out["points"] = points
+        d["placement"] = out
+        d["status"] = "placed"
+        return d
     raise KeyError(f"no piece {piece_id!r} in the placement")

@@ -9,6 +9,7 @@ from fastapi import APIRouter, HTTPException, Request, Response
 from pydantic import BaseModel, ConfigDict, Field
 
 from backend.api.deps import DbSession, SettingsDep
+from backend.domain.placement import Nudge
 from backend.jobs.schemas import JobOut
 from backend.mapping import service
 from backend.mapping.models import MappingVideo
@@ -50,6 +51,18 @@ class PointsIn(BaseModel):
     pairs: list[list[float]] = Field(
         min_length=2, max_length=20, description="[video frame of a keyframe, x m, y m] each"
     )
+
+
+class TransformIn(BaseModel):
+    """A drag / turn / mirror of a piece on the plan, about its path centroid: mirror first
+    (left-right), then turn, then shift."""
+
+    dx: float = Field(0.0, ge=-100, le=100, description="shift right, metres")
+    dy: float = Field(0.0, ge=-100, le=100, description="shift up (plan y), metres")
+    rotate_deg: float = Field(
+        0.0, ge=-360, le=360, description="turn counter-clockwise on the plan, degrees"
+    )
+    mirror: bool = Field(False, description="flip left-right about the centroid")
 
 
 async def _receive(request: Request, settings: SettingsDep):  # type: ignore[no-untyped-def]
@@ -143,6 +156,19 @@ def set_points(
         raise HTTPException(422, "each pair is [frame, x, y]")
     try:
         return service.set_piece_points(db, settings, store_id, piece_id, body.pairs)
+    except UploadError as exc:
+        raise HTTPException(exc.status, str(exc)) from exc
+
+
+@router.post("/mapping/pieces/{piece_id}/transform")
+def transform_piece(
+    store_id: str, piece_id: str, body: TransformIn, db: DbSession, settings: SettingsDep
+) -> dict[str, Any]:
+    """Drag, turn or mirror a piece on the plan; returns it with its share off free space (and
+    its residual to the admin's points, if it was placed by points) recomputed."""
+    nudge = Nudge(dx=body.dx, dy=body.dy, rotate_deg=body.rotate_deg, mirror=body.mirror)
+    try:
+        return service.nudge_piece(db, settings, store_id, piece_id, nudge)
     except UploadError as exc:
         raise HTTPException(exc.status, str(exc)) from exc
 

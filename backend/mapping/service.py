@@ -9,6 +9,7 @@ import os
 import re
 import shutil
 import zipfile
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -16,7 +17,9 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from backend.core.settings import Settings
-from backend.domain.placement import set_points
+from backend.domain.placement import Nudge, set_points
+from backend.domain.placement import nudge_piece as domain_nudge_piece
+from backend.domain.spec import StoreSpec
 from backend.jobs import queue
 from backend.jobs.models import Job
 from backend.mapping.models import MappingState, MappingVideo
@@ -225,10 +228,14 @@ def store_placement(db: Session, settings: Settings, store_id: str) -> dict[str,
     return {"store_id": store_id, "runs": runs, "pieces": pieces, "unplaced_spans": spans}
 
 
-def set_piece_points(
-    db: Session, settings: Settings, store_id: str, piece_id: str, pairs: list[list[float]]
+def _update_piece(
+    db: Session,
+    settings: Settings,
+    store_id: str,
+    piece_id: str,
+    change: Callable[[dict[str, Any], StoreSpec], dict[str, Any]],
 ) -> dict[str, Any]:
-    """Place a piece from the admin's (keyframe frame, x, y) points; returns the piece."""
+    """Apply ``change(doc, spec)`` to the placement file holding the piece; returns the piece."""
     from backend.stores.service import get_store_spec
 
     for mv in list_mapping_videos(db, store_id, state=MappingState.mapped.value):
@@ -238,12 +245,7 @@ def set_piece_points(
         doc = json.loads(f.read_text())
         if any(d["id"] == piece_id for d in doc["pieces"]):
             try:
-                d = set_points(
-                    doc,
-                    piece_id,
-                    [(int(p[0]), float(p[1]), float(p[2])) for p in pairs],
-                    get_store_spec(db, store_id),
-                )
+                d = change(doc, get_store_spec(db, store_id))
             except (ValueError, IndexError) as exc:
                 raise UploadError(str(exc), 422) from exc
             buf = io.StringIO()
@@ -253,3 +255,26 @@ def set_piece_points(
             os.replace(tmp, f)
             return dict(d)
     raise UploadError(f"no piece {piece_id!r} in store {store_id!r}", 404)
+
+
+def set_piece_points(
+    db: Session, settings: Settings, store_id: str, piece_id: str, pairs: list[list[float]]
+) -> dict[str, Any]:
+    """Place a piece from the admin's (keyframe frame, x, y) points; returns the piece."""
+    points = [(int(p[0]), float(p[1]), float(p[2])) for p in pairs]
+    return _update_piece(
+        db, settings, store_id, piece_id, lambda doc, spec: set_points(doc, piece_id, points, spec)
+    )
+
+
+def nudge_piece(
+    db: Session, settings: Settings, store_id: str, piece_id: str, nudge: Nudge
+) -> dict[str, Any]:
+    """Drag / turn / mirror a piece on the plan (about its path centroid); returns the piece."""
+    return _update_piece(
+        db,
+        settings,
+        store_id,
+        piece_id,
+        lambda doc, spec: domain_nudge_piece(doc, piece_id, nudge, spec),
+    )

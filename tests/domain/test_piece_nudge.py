@@ -1,0 +1,112 @@
+"""The admin's drag / turn / mirror of a mapping piece composes with its placement like plane
+similarity transforms do: two nudges equal their composed transform, a mirror twice and four
+quarter turns are the identity, and the piece turns about its path centroid."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+import pytest
+
+from backend.domain.placement import Nudge, nudge_piece, placement_matrix
+
+
+def _doc(R: list[list[float]], t: list[float], **extra: Any) -> dict[str, Any]:
+    rng = np.random.default_rng(4)
+    xy = np.cumsum(rng.normal(0.0, 0.3, (25, 2)), axis=0)
+    uv = rng.normal(size=(25, 2))
+    uv /= np.linalg.norm(uv, axis=1, keepdims=True)
+    piece = {
+        "id": "run.0",
+        "run_id": "run",
+        "frames": list(range(0, 100, 4)),
+        "xy": xy.tolist(),
+        "uv": uv.tolist(),
+        "scale": 1.0,
+        "status": "needs points",
+        "candidate": {"R": R, "t": t, "method": "search", "cost": 0.3, "scan_m": 0.4},
+        "placement": None,
+        **extra,
+    }
+    return {"version": 1, "pieces": [piece]}
+
+
+def _rot(deg: float) -> list[list[float]]:
+    c, s = math.cos(math.radians(deg)), math.sin(math.radians(deg))
+    return [[c, -s], [s, c]]
+
+
+def _path(d: dict[str, Any]) -> np.ndarray:
+    pl = d["placement"]
+    return np.asarray(d["xy"]) @ np.asarray(pl["R"]).T + np.asarray(pl["t"])
+
+
+def test_two_nudges_equal_their_composed_transform() -> None:
+    doc = _doc(_rot(30), [4.0, 2.0])
+    d = doc["pieces"][0]
+    before = np.asarray(d["xy"]) @ np.asarray(_rot(30)).T + [4.0, 2.0]
+    a = Nudge(dx=0.7, dy=-0.2, rotate_deg=35.0, mirror=True)
+    b = Nudge(dx=-1.1, dy=0.4, rotate_deg=-80.0)
+    nudge_piece(doc, "run.0", a)
+    mid = _path(d)
+    nudge_piece(doc, "run.0", b)
+    after = _path(d)
+    # the same two plane maps (each about the path's centroid at its time) applied as a product
+    Ma = a.matrix(before.mean(0))
+    Mb = b.matrix(mid.mean(0))
+    composed = np.c_[before, np.ones(len(before))] @ (Mb @ Ma).T
+    np.testing.assert_allclose(after, composed[:, :2], atol=1e-9)
+    np.testing.assert_allclose(
+        placement_matrix(d["placement"]), Mb @ Ma @ placement_matrix(d["candidate"]), atol=1e-9
+    )
+    # a nudge turns about the centroid (which then moves by the shift only)
+    np.testing.assert_allclose(mid.mean(0), before.mean(0) + np.array([0.7, -0.2]), atol=1e-9)
+    assert d["status"] == "placed" and d["placement"]["method"] == "moved"
+    # the worker's search scores belonged to its pose: cleared, not carried over
+    assert d["placement"]["cost"] is None and d["placement"]["scan_m"] is None
+
+
+def test_mirror_twice_and_four_quarter_turns_are_the_identity() -> None:
+    doc = _doc(_rot(-50), [1.0, 6.0])
+    d = doc["pieces"][0]
+    nudge_piece(doc, "run.0", Nudge(rotate_deg=0.0))
+    start = _path(d)
+    nudge_piece(doc, "run.0", Nudge(mirror=True))
+    mirrored = _path(d)
+    assert np.abs(mirrored - start).max() > 0.1
+    assert np.linalg.det(np.asarray(d["placement"]["R"])) == pytest.approx(-1.0)
+    # a mirror about the vertical through the centroid: y unchanged, x reflected
+    c = start.mean(0)
+    np.testing.assert_allclose(mirrored[:, 1], start[:, 1], atol=1e-9)
+    np.testing.assert_allclose(mirrored[:, 0], 2 * c[0] - start[:, 0], atol=1e-9)
+    nudge_piece(doc, "run.0", Nudge(mirror=True))
+    np.testing.assert_allclose(_path(d), start, atol=1e-9)
+    for _ in range(4):
+        nudge_piece(doc, "run.0", Nudge(rotate_deg=90.0))
+    np.testing.assert_allclose(_path(d), start, atol=1e-9)
+    nudge_piece(doc, "run.0", Nudge(dx=2.0, dy=-1.0, rotate_deg=5.0))
+    assert np.abs(_path(d) - start).max() > 1.0
+
+
+def test_a_nudge_of_a_piece_placed_by_points_reports_its_new_residual() -> None:
+    doc = _doc(_rot(0), [0.0, 0.0])
+    d = doc["pieces"][0]
+    xy = np.asarray(d["xy"])
+    pts = [[0, *xy[0]], [96, *xy[-1]]]
+    d["placement"] = {"R": _rot(0), "t": [0.0, 0.0], "method": "points", "points": pts}
+    nudge_piece(doc, "run.0", Nudge(dx=0.5))
+    assert d["placement"]["residual_m"] == pytest.approx(0.5)
+    assert d["placement"]["points"] == pts
+    nudge_piece(doc, "run.0", Nudge(dx=-0.5))
+    assert d["placement"]["residual_m"] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_a_piece_with_no_position_cannot_be_nudged() -> None:
+    doc = _doc(_rot(0), [0.0, 0.0])
+    doc["pieces"][0]["candidate"] = None
+    with pytest.raises(ValueError, match="two points"):
+        nudge_piece(doc, "run.0", Nudge(dx=1.0))
+    with pytest.raises(KeyError):
+        nudge_piece(doc, "run.9", Nudge(dx=1.0))
