@@ -1,10 +1,12 @@
 // Store onboarding (issue 13): mapping videos -> pieces placed on the floor plan by the worker ->
-// the admin checks them, corrects a piece with two points, and accepts (labels + a trained model).
-import { useState } from "preact/hooks";
+// the admin checks them, corrects a piece (drag, turn, mirror, or two points), and accepts (labels +
+// a trained model); the store's model versions are listed and switched here too.
+import { useRef, useState } from "preact/hooks";
 import { api, csrfToken, errorText, load, type Job, type Schemas } from "../api/client";
 import { can, useAuth } from "../auth";
 import { useLoad } from "../stores";
-import { FloorPlan, toScreen } from "../components/FloorPlan";
+import { FloorPlan, PX_PER_M, toScreen } from "../components/FloorPlan";
+import { ModelVersions, NO_ACTIVE_MODEL } from "./ModelVersions";
 import { Empty, ErrorBox, Link, Loading, Panel, StatusBadge, fmtNum } from "../components/ui";
 
 type MappingVideo = Schemas["MappingVideoOut"];
@@ -52,7 +54,7 @@ function num(v: unknown, digits = 2): string {
 export function MappingPage({ id }: { id: string }) {
   const auth = useAuth();
   const admin = can(auth, "setup");
-  const [store] = useLoad(() => load(() => api.GET("/api/stores/{store_id}", { params: { path: { store_id: id } } })), [id]);
+  const [store, reloadStore] = useLoad(() => load(() => api.GET("/api/stores/{store_id}", { params: { path: { store_id: id } } })), [id]);
   const [videos, reloadVideos] = useLoad(
     () => load(() => api.GET("/api/stores/{store_id}/mapping-videos", { params: { path: { store_id: id } } })),
     [id],
@@ -71,6 +73,10 @@ export function MappingPage({ id }: { id: string }) {
   const [depth, setDepth] = useState<File | null>(null);
   const [busy, setBusy] = useState(false);
   const [acceptJob, setAcceptJob] = useState<Job | null>(null);
+  // a drag of the selected piece: where it started (client px, SVG units per px) and how far (m)
+  const drag = useRef<{ x: number; y: number; unitsPerPx: number; moved: boolean } | null>(null);
+  const [offset, setOffset] = useState<[number, number]>([0, 0]);
+  const swallowClick = useRef(false);
 
   if (store.state === "loading") return <Loading what="store" />;
   if (store.state !== "ok") return <ErrorBox message={store.state === "error" ? store.message : `No store ${id}.`} />;
@@ -99,7 +105,62 @@ export function MappingPage({ id }: { id: string }) {
     }
   }
 
+  async function nudge(body: { dx?: number; dy?: number; rotate_deg?: number; mirror?: boolean }, what: string) {
+    if (!sel) return;
+    setBusy(true);
+    const r = await api.POST("/api/stores/{store_id}/mapping/pieces/{piece_id}/transform", {
+      params: { path: { store_id: id, piece_id: sel.id } },
+      body: { dx: 0, dy: 0, rotate_deg: 0, mirror: false, ...body },
+    });
+    setBusy(false);
+    setOffset([0, 0]);
+    if (r.error) setMsg({ error: true, text: errorText(r.error, r.response.status) });
+    else {
+      const pl = (r.data as { placement?: { blocked_frac?: number | null; residual_m?: number | null } }).placement ?? {};
+      const off = typeof pl.blocked_frac === "number" ? `${(100 * pl.blocked_frac).toFixed(0)} %` : "–";
+      const res = typeof pl.residual_m === "number" ? `; residual to your points ${num(pl.residual_m)} m` : "";
+      setMsg({ error: false, text: `Piece ${sel.id} ${what}: ${off} of its keyframes off free space${res}.` });
+      reloadDoc();
+    }
+  }
+
+  function dragStart(e: PointerEvent) {
+    if (!admin || !sel || busy) return;
+    const el = e.currentTarget as SVGPolylineElement;
+    const ctm = el.ownerSVGElement?.getScreenCTM();
+    if (!ctm) return;
+    swallowClick.current = false;
+    el.setPointerCapture(e.pointerId);
+    drag.current = { x: e.clientX, y: e.clientY, unitsPerPx: 1 / ctm.a, moved: false };
+    e.preventDefault();
+  }
+
+  function dragMove(e: PointerEvent) {
+    const d = drag.current;
+    if (!d) return;
+    const dx = ((e.clientX - d.x) * d.unitsPerPx) / PX_PER_M;
+    const dy = (-(e.clientY - d.y) * d.unitsPerPx) / PX_PER_M; // screen y grows down, plan y up
+    if (Math.abs(e.clientX - d.x) + Math.abs(e.clientY - d.y) > 3) d.moved = true;
+    setOffset([dx, dy]);
+  }
+
+  function dragEnd() {
+    const d = drag.current;
+    drag.current = null;
+    if (!d?.moved) {
+      setOffset([0, 0]);
+      return;
+    }
+    swallowClick.current = true; // the click that ends a drag is not a point
+    const [dx, dy] = offset;
+    void nudge({ dx: Math.round(dx * 100) / 100, dy: Math.round(dy * 100) / 100 }, `moved by ${dx.toFixed(2)}, ${dy.toFixed(2)} m`);
+  }
+
   async function onPoint(x: number, y: number) {
+    if (swallowClick.current) {
+      swallowClick.current = false;
+      return;
+    }
     if (!sel) return;
     const next = [...clicks, [x, y] as [number, number]];
     if (next.length < 2) {
@@ -132,7 +193,7 @@ export function MappingPage({ id }: { id: string }) {
     <div class="page" data-testid="mapping-page">
       <h1>Onboard {s.name}</h1>
       <p class="muted">
-        {s.has_model ? "This store has an active localization model." : "This store has no localization model yet: shopper uploads are refused until one is trained."}{" "}
+        {s.has_model ? "This store has an active localization model." : NO_ACTIVE_MODEL}{" "}
         Record mapping videos from the entrance through every aisle (10 fps, with the depth stream), upload them here, check where
         each piece lands on the plan, correct any with two points, then accept. <Link href="/stores">All stores</Link>
       </p>
@@ -184,6 +245,12 @@ export function MappingPage({ id }: { id: string }) {
               <polyline
                 key={p.id}
                 data-testid={`piece-${p.id}`}
+                class={admin && p.id === selected ? "piece movable" : "piece"}
+                transform={p.id === selected && (offset[0] || offset[1]) ? `translate(${offset[0] * PX_PER_M},${-offset[1] * PX_PER_M})` : undefined}
+                onPointerDown={p.id === selected ? dragStart : undefined}
+                onPointerMove={p.id === selected ? dragMove : undefined}
+                onPointerUp={p.id === selected ? dragEnd : undefined}
+                onPointerCancel={p.id === selected ? () => { drag.current = null; setOffset([0, 0]); } : undefined}
                 points={p.path.map(([x, y]) => toScreen(s, x, y).join(",")).join(" ")}
                 fill="none"
                 stroke={p.status === "placed" ? (p.id === selected ? "#0072b2" : "#009e73") : "#e69f00"}
@@ -199,9 +266,28 @@ export function MappingPage({ id }: { id: string }) {
           ))}
         </FloorPlan>
         {sel && admin && (
-          <p class="muted small">
-            Correcting {sel.id}: click where its first keyframe ({fmtNum(sel.span_s[0], 1)} s) was, then its last ({fmtNum(sel.span_s[1], 1)} s).
-          </p>
+          <div data-testid="piece-tools">
+            <p class="muted small">
+              Correcting {sel.id}: drag it on the plan, turn or mirror it about its middle, or click where its first keyframe
+              ({fmtNum(sel.span_s[0], 1)} s) was, then its last ({fmtNum(sel.span_s[1], 1)} s).
+            </p>
+            <p class="row" role="toolbar" aria-label={`Turn or mirror ${sel.id}`}>
+              {([-90, -5, 5, 90] as const).map((deg) => (
+                <button
+                  key={deg}
+                  type="button"
+                  disabled={busy || !(sel.placement ?? sel.candidate)}
+                  aria-label={`Turn ${Math.abs(deg)}° ${deg > 0 ? "counter-clockwise" : "clockwise"}`}
+                  onClick={() => nudge({ rotate_deg: deg }, `turned ${deg > 0 ? "+" : ""}${deg}°`)}
+                >
+                  {deg > 0 ? "⟲" : "⟳"} {Math.abs(deg)}°
+                </button>
+              ))}
+              <button type="button" disabled={busy || !(sel.placement ?? sel.candidate)} onClick={() => nudge({ mirror: true }, "mirrored")}>
+                Mirror
+              </button>
+            </p>
+          </div>
         )}
         {pieces.length > 0 && (
           <table data-testid="pieces">
@@ -217,10 +303,10 @@ export function MappingPage({ id }: { id: string }) {
                     <td>{fmtNum(p.span_s[0], 1)}–{fmtNum(p.span_s[1], 1)} s</td>
                     <td>{p.keyframes}</td>
                     <td><StatusBadge status={p.status.replace(" ", "_")} /></td>
-                    <td>{typeof pl.blocked_frac === "number" ? `${(100 * pl.blocked_frac).toFixed(0)} %` : "–"}</td>
+                    <td data-testid={`blocked-${p.id}`}>{typeof pl.blocked_frac === "number" ? `${(100 * pl.blocked_frac).toFixed(0)} %` : "–"}</td>
                     <td>{num(pl.scan_m)}</td>
                     <td>{pl.margin === "inf" ? "unique" : num(pl.margin)}</td>
-                    <td>{num(pl.residual_m)}</td>
+                    <td data-testid={`residual-${p.id}`}>{num(pl.residual_m)}</td>
                     <td>
                       {admin && (
                         <button type="button" onClick={() => { setSelected(p.id === selected ? null : p.id); setClicks([]); }}>
@@ -235,6 +321,7 @@ export function MappingPage({ id }: { id: string }) {
           </table>
         )}
       </Panel>
+      <ModelVersions storeId={id} admin={admin} onChange={reloadStore} />
       {doc.state === "ok" && doc.data.unplaced_spans.length > 0 && (
         <Panel title="Stretches not placed (re-record these)">
           <ul data-testid="unplaced">
