@@ -69,12 +69,17 @@ def _session_video(store: Path) -> Path:
 def test_colour_bars_and_another_layout_end_needing_review(
     tiny: tuple[Path, Path], tmp_path: Path
 ) -> None:
-    from worker.localize.foreign import colour_bars, other_layout_frames
+    from worker.localize.foreign import colour_bars, plain_store_frames
 
     _, model = tiny
+    # Another layout here is the plain three-shelf plan: the tiny store maps one corner with
+    # one validation block, too few for the whole-video path test, so only the frames' own
+    # similarity judges it. The generator's look-alike layouts are the bench's foreign rows,
+    # judged by a whole-store model (test_a_video_that_does_not_follow_a_path... below covers
+    # the path test itself).
     for name, frames in (
         ("colour bars", colour_bars(45, 320, 240)),  # 15 s test clip
-        ("another layout", other_layout_frames(45, 320, 240)),
+        ("another layout", plain_store_frames(45, 320, 240)),
     ):
         table = _localize(_write(tmp_path / "clip.mp4", frames), model)
         q, reason = _verdict(table)
@@ -113,6 +118,44 @@ def test_the_stores_own_session_is_ready_and_a_covered_lens_is_unlocalized(
     outside = np.r_[un[: a - 3], un[b + 3 :]]
     assert outside.mean() < 0.01
     assert (track.zone_id[~un] >= 0).all()
+
+
+def test_a_video_that_does_not_follow_a_path_through_the_store_is_unlocalized_as_a_whole(
+    tiny: tuple[Path, Path],
+) -> None:
+    """Frames that each look like the store but jump around its plan (the store's own session
+    with its frames shuffled in time: what another store built from the same shelf modules looks
+    like to the localizer) fail the whole-video path test; the session in order passes it."""
+    from dataclasses import replace
+
+    from worker.localize.pipeline import get_localizer
+    from worker.localize.video import decode_sampled
+
+    store, model = tiny
+    loc = get_localizer(model)
+    frames = list(decode_sampled(_session_video(store), 3.0, loc.art.input_hw).frames[:150])
+    feats = loc.features(frames)
+    shuffled = feats[np.random.default_rng(0).permutation(len(feats))]
+
+    def judged(f: np.ndarray, floor: float | None) -> tuple[float, np.ndarray]:
+        saved = loc.art.ood
+        loc.art.ood = replace(saved, path_min=floor)
+        try:
+            _, obs, _ = loc.observations(f)
+            track = loc.smooth(obs, 1 / 3)
+        finally:
+            loc.art.ood = saved
+        assert track.path_consistency is not None
+        return track.path_consistency, unlocalized_mask(track.zone_id, track.position_sigma_m)
+
+    in_order, _ = judged(feats, None)
+    jumping, _ = judged(shuffled, None)
+    assert jumping < 0.5 * in_order, (jumping, in_order)
+    floor = (in_order + jumping) / 2
+    _, un = judged(shuffled, floor)
+    assert un.all()
+    _, un = judged(feats, floor)
+    assert un.mean() < 0.01
 
 
 def test_a_model_trained_before_the_evidence_was_recorded_still_loads(

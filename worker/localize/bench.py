@@ -77,7 +77,9 @@ def evaluate_condition(loc: Any, frames: Any, dt: float) -> tuple[list[dict[str,
         add("cls_z", pose.zone_prob.argmax(1))
         t = time.perf_counter()
         _, obs, _ = loc.observations(f)
-        track = loc.smooth(obs, dt)
+        # the methods' table scores where each method puts every frame; whether a run is
+        # trusted as a whole is the out-of-store table's question
+        track = loc.smooth(obs, dt, judge_video=False)
         secs["smoother"] += time.perf_counter() - t
         add("sm_xy", track.xy)
         add("sm_uv", track.uv)
@@ -218,8 +220,8 @@ def _verdict(loc: Any, feats: np.ndarray, dt: float) -> tuple[np.ndarray, dict[s
     from backend.domain.quality import quality, review_reason
 
     _, obs, _ = loc.observations(feats)
-    flags = loc.out_of_store(obs)
     track = loc.smooth(obs, dt)
+    flags = track.out_of_store if track.out_of_store is not None else loc.out_of_store(obs)
     q = quality(track.zone_id, track.position_sigma_m, track.zone_confidence)
     return flags, q, "needs review" if review_reason(q) else "ready"
 
@@ -237,11 +239,16 @@ def evaluate_ood(
     from worker.localize.foreign import FOREIGN_KINDS, covered_lens, foreign_frames
     from worker.localize.video import decode_sampled
 
+    # another layout than the store's own (store.json names the layout that made it)
+    sj = data / "store.json"
+    layout = json.loads(sj.read_text()).get("layout") if sj.is_file() else None
+    own_layout = layout.get("name") if isinstance(layout, dict) else None
+
     h, w = loc.art.input_hw
     dt = 1.0 / sample_fps
     rows: list[dict[str, Any]] = []
     for kind in FOREIGN_KINDS:
-        feats = loc.features(foreign_frames(kind, n_frames, w, h, seed))
+        feats = loc.features(foreign_frames(kind, n_frames, w, h, seed, own_layout))
         flags, q, verdict = _verdict(loc, feats, dt)
         rows.append(
             {
@@ -298,14 +305,24 @@ def evaluate_ood(
         )
     split = find_split(data, "test_set")
     own_flagged = own_frames = 0
+    flagged_err: list[np.ndarray] = []
     if split is not None:
         fr = load_egocart_split(split, len(loc.art.store.zones))
         feats = loc.features([fr.image(i) for i in range(len(fr))])
+        step = fr.step_seconds(1.0 / sample_fps)
         for r in np.unique(fr.run):
             sel = np.nonzero(fr.run == r)[0]
             _, obs, _ = loc.observations(feats[sel])
-            own_flagged += int(loc.out_of_store(obs).sum())
+            # each run judged as a video: its frames' evidence and its path through the store
+            track = loc.smooth(obs, step)
+            out = track.out_of_store if track.out_of_store is not None else loc.out_of_store(obs)
+            own_flagged += int(out.sum())
             own_frames += len(sel)
+            if out.any():
+                # how far off the track would have been on the frames it refused to place
+                plain = loc.smooth(obs, step, judge_video=False)
+                err = np.linalg.norm(plain.xy - fr.xy[sel], axis=1)[out]
+                flagged_err.append(err)
         rows.append(
             {
                 "input": f"own held-out test runs ({len(np.unique(fr.run))})",
@@ -314,6 +331,10 @@ def evaluate_ood(
                 "unlocalized_pct": None,
                 "verdict": None,
                 "foreign": False,
+                # the smoother's mean position error on the flagged frames, had it placed them
+                "flagged_error_m": float(np.concatenate(flagged_err).mean())
+                if flagged_err
+                else None,
             }
         )
     foreign = [r for r in rows if r["foreign"]]
@@ -511,6 +532,13 @@ def bench_localization(
             + (f", own sessions unlocalized {max(own_sess):.2f}% at most" if own_sess else "")
             + f"; foreign videos ending ready: {', '.join(res['foreign_ready']) or 'none'}"
         )
+        own_row = next((r for r in res["rows"] if not r["foreign"]), None)
+        if own_row and own_row.get("flagged_error_m") is not None:
+            console.print(
+                f"own frames flagged: the smoother would have placed them "
+                f"{own_row['flagged_error_m']:.2f} m off on average (a lost track, not a store "
+                "mismatch, when this is metres)"
+            )
         result["ood"] = res
     if json_out:
         json_out.parent.mkdir(parents=True, exist_ok=True)

@@ -19,6 +19,11 @@ store's own held-out frames produce (their 0.1 % quantile, less a margin), or wh
 moderately similar and the heads disagree far more than they ever do on the store's frames, or
 when it is only moderately similar in a video that as a whole is less like the store than 95 %
 of the store's own frames (see OodModel.flags).
+
+A third signal judges the video as a whole: another store built from the same shelf modules can
+look as similar, frame by frame, as the store's own frames, but its frames do not follow a path
+a cart can drive through this store's plan. The smoother measures that (its track consistency,
+see CONSISTENCY_MIN); a video that fails it is out of store as a whole.
 """
 
 from __future__ import annotations
@@ -40,6 +45,17 @@ DISAGREE_QUANTILE = 0.999
 DISAGREE_FACTOR = 1.5
 # Flagged stretches up to this long are bridged by the smoother; longer ones are unlocalized.
 BRIDGE_SECONDS = 2.0
+# The video as a whole must follow a path a cart can drive through this store: the median over
+# its localized frames of the smoother's track consistency (log of how much better the motion
+# model's prediction explains a frame than a uniform guess), divided by log(number of states).
+# Its floor is the store's own: PATH_FACTOR times the median over the validation blocks
+# (recorded at training, OodModel.path_min); models without the record skip this test. Chosen on
+# validation data only (`python -m worker.sweeps.ood_signals path-factor`: the small egocart
+# store's validation sessions gt-7-100..102 at 1.14-1.27 times the block median, 90-frame videos
+# of the lshape layout at 0.13-0.68; 0.8 flags all 8 of those and none of the 3 sessions).
+PATH_FACTOR = 0.8
+PATH_MIN_BLOCKS = 8  # fewer validation blocks give no reliable floor: the test is off
+CONSISTENCY_MIN_FRAMES = 30  # shorter videos are judged by their frames' similarity only
 
 
 def running_median(x: np.ndarray, window: int = WINDOW) -> np.ndarray:
@@ -72,6 +88,8 @@ class OodModel:
     disagree_max: float | None  # m; None when the heads' agreement was not recorded
     window: int = WINDOW
     source: str = "training"  # or "index fallback" (old models)
+    # whole-video track consistency below this: out of store (None: not recorded, no test)
+    path_min: float | None = None
     stats: dict[str, Any] = field(default_factory=dict)
 
     def to_dict(self) -> dict[str, Any]:
@@ -157,6 +175,14 @@ def fit_ood_from_index(emb: np.ndarray, block: int = 30, max_rows: int = 4000) -
         "thresholds estimated from its retrieval index, similarity only; retrain to record them"
     )
     return fit_ood(best, None, rows // block, source="index fallback")
+
+
+def path_consistency(consistency: np.ndarray, n_states: float, localized: np.ndarray) -> float:
+    """Median normalized track consistency over the localized frames (see CONSISTENCY_MIN)."""
+    c = np.asarray(consistency, np.float64)[np.asarray(localized, bool)]
+    if len(c) == 0 or n_states <= 1:
+        return 0.0
+    return float(np.median(c) / np.log(n_states))
 
 
 def long_runs(flags: np.ndarray, min_len: int, edges: bool = True) -> np.ndarray:

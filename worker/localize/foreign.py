@@ -7,8 +7,9 @@
 - a covered lens: a hand or a cloth over the camera, dark and out of focus, for a stretch
   inside an otherwise normal session.
 
-`other_layout_store()` is the single place that names the second layout: when the demo-store
-generator can write a second layout (`egocart demo-store generate --layout ...`), point it there.
+`other_layout_store()` names the second store: a layout of the demo-store generator's family
+(`egocart demo-store generate --layout crosswise`), not the store's own; `plain_store()` is a
+plainer plan outside that family (three 14 m shelves).
 """
 
 from __future__ import annotations
@@ -19,11 +20,59 @@ import numpy as np
 
 from backend.domain.spec import StoreSpec
 
-FOREIGN_KINDS = ("other_layout", "colour_bars", "noise", "black")
+FOREIGN_KINDS = ("other_layout", "plain_store", "colour_bars", "noise", "black")
 
 
-def other_layout_store() -> StoreSpec:
-    """A second store plan: 20 x 14 m, three long shelves, four zones (not the demo layout)."""
+OTHER_LAYOUTS = ("crosswise", "lshape")  # the generator's second stores (worker.sim.layouts)
+
+
+def other_layout_name(own_layout: str | None = None) -> str:
+    """The generated layout used as "another store": crosswise, or lshape for a crosswise store."""
+    return next(n for n in OTHER_LAYOUTS if n != own_layout)
+
+
+def other_layout_store(own_layout: str | None = None) -> StoreSpec:
+    """A second store plan from the demo-store generator's layout family (same shelf textures,
+    signs and lighting as the demo store, so only the plan differs: the hardest foreign case)."""
+    from worker.sim.layouts import build_layout, params_for
+
+    name = other_layout_name(own_layout)
+    spec, _ = build_layout(params_for(name), slug=f"other-{name}")
+    return spec
+
+
+def other_layout_frames(
+    n: int, width: int, height: int, seed: int = 0, own_layout: str | None = None
+) -> list[np.ndarray]:
+    """n RGB frames of a cart driving the other layout's mapping tour (every aisle, 1 m/s at
+    3 fps), starting `seed` frames in so different seeds see different stretches."""
+    from worker.sim.render import Renderer
+    from worker.sim.routes import tours_for
+
+    name = other_layout_name(own_layout)
+    spec = other_layout_store(own_layout)
+    r = Renderer(spec, width=width, height=height, seed=seed)
+    pts: list[np.ndarray] = []
+    for leg in tours_for(name)(0, 0.0, "full", False):
+        way = np.asarray(leg, np.float64)
+        for a, b in itertools.pairwise(way):
+            k = max(1, int(np.linalg.norm(b - a) / (1.0 / 3.0)))
+            pts += [a + (b - a) * i / k for i in range(k)]
+    pts_a = np.array(pts)
+    d = np.gradient(pts_a, axis=0)
+    d /= np.maximum(np.linalg.norm(d, axis=1, keepdims=True), 1e-9)
+    start = (seed * 37) % max(1, len(pts_a) - n) if len(pts_a) > n else 0
+    out = []
+    for i in range(start, min(len(pts_a), start + n)):
+        img, _ = r.render(float(pts_a[i, 0]), float(pts_a[i, 1]), float(d[i, 0]), float(d[i, 1]))
+        out.append(img)
+    while len(out) < n:  # a short plan: drive it again
+        out.append(out[len(out) % max(1, len(out))])
+    return out
+
+
+def plain_store() -> StoreSpec:
+    """A plain plan unlike the generator's family: 20 x 14 m, three long shelves, four zones."""
     shelves = [
         {
             "kind": "shelf",
@@ -62,11 +111,11 @@ def other_layout_store() -> StoreSpec:
     )
 
 
-def other_layout_frames(n: int, width: int, height: int, seed: int = 0) -> list[np.ndarray]:
-    """n RGB frames of a cart driving the other layout's aisles (a serpentine at 1 m/s, 3 fps)."""
+def plain_store_frames(n: int, width: int, height: int, seed: int = 0) -> list[np.ndarray]:
+    """n RGB frames of a cart driving the plain plan's aisles (a serpentine at 1 m/s, 3 fps)."""
     from worker.sim.render import Renderer
 
-    spec = other_layout_store()
+    spec = plain_store()
     r = Renderer(spec, width=width, height=height, seed=seed)
     way = np.array([(1.5, 1.5), (18.5, 1.5), (18.5, 5.5), (1.5, 5.5), (1.5, 9.5), (18.5, 9.5)])
     pts: list[np.ndarray] = []
@@ -140,9 +189,13 @@ def covered_lens(frames: list[np.ndarray], seed: int = 0) -> list[np.ndarray]:
     return out
 
 
-def foreign_frames(kind: str, n: int, width: int, height: int, seed: int = 0) -> list[np.ndarray]:
+def foreign_frames(
+    kind: str, n: int, width: int, height: int, seed: int = 0, own_layout: str | None = None
+) -> list[np.ndarray]:
     if kind == "other_layout":
-        return other_layout_frames(n, width, height, seed)
+        return other_layout_frames(n, width, height, seed, own_layout)
+    if kind == "plain_store":
+        return plain_store_frames(n, width, height, seed)
     if kind == "colour_bars":
         return colour_bars(n, width, height)
     if kind == "noise":

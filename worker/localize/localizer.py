@@ -13,7 +13,13 @@ from backend.domain.quality import UNLOCALIZED_SIGMA_M
 from worker.localize.artifact import ModelArtifact
 from worker.localize.backbone import FeatureExtractor, embed, retrieval_embedding
 from worker.localize.calibration import apply_calibration
-from worker.localize.evidence import BRIDGE_SECONDS, frame_evidence, long_runs
+from worker.localize.evidence import (
+    BRIDGE_SECONDS,
+    CONSISTENCY_MIN_FRAMES,
+    frame_evidence,
+    long_runs,
+    path_consistency,
+)
 from worker.localize.geometry import StoreGrid, rasterize, zone_of_points
 from worker.localize.model import PosePredictions
 from worker.localize.smoother import Observations, SequenceSmoother, SmoothedTrack
@@ -57,6 +63,12 @@ class Localizer:
         sim, dis = frame_evidence(obs.reg_xy, obs.cand_xy, obs.cand_sim)
         return self.art.ood.flags(sim, dis)
 
+    def path_consistency(self, track: SmoothedTrack, rows: np.ndarray) -> float:
+        """The track's normalized consistency over `rows` (see evidence.path_consistency)."""
+        n_states = float(self.grid.free.sum()) * self.art.smoother_params.n_heading
+        c = track.consistency if track.consistency is not None else np.zeros(len(rows))
+        return path_consistency(c, n_states, rows)
+
     def observations(self, feats: np.ndarray) -> tuple[PosePredictions, Observations, np.ndarray]:
         """Single-frame predictions plus the smoother's inputs; also returns top-k indices."""
         pose = self.art.pose.predict(feats)
@@ -73,7 +85,7 @@ class Localizer:
         )
         return pose, obs, idx
 
-    def smooth(self, obs: Observations, dt: float) -> SmoothedTrack:
+    def smooth(self, obs: Observations, dt: float, judge_video: bool = True) -> SmoothedTrack:
         """Smoothed track whose zone is the store zone containing the smoothed position.
 
         The posterior's own argmax lives on 0.5 m cells, which blur zone borders; the exact
@@ -83,7 +95,12 @@ class Localizer:
         BRIDGE_SECONDS) is bridged by the smoother with flat, uninformative emissions; a longer
         one is cut out and written unlocalized (zone -1, confidence 0, position sigma
         UNLOCALIZED_SIGMA_M, the last localized position held), and the track resumes after it
-        from a uniform prior."""
+        from a uniform prior.
+
+        With judge_video (a whole video; not for short validation blocks), a video of at least
+        CONSISTENCY_MIN_FRAMES localized frames whose track consistency is below the store's own
+        floor (OodModel.path_min, recorded at training) does not follow a path through this
+        store: all its frames are written unlocalized."""
         n = len(obs.reg_xy)
         flags = self.out_of_store(obs)
         bridge = max(1, round(BRIDGE_SECONDS / max(dt, 1e-6)))
@@ -97,6 +114,7 @@ class Localizer:
             zone_confidence=np.zeros(n),
             position_sigma_m=np.full(n, UNLOCALIZED_SIGMA_M),
             zone_posterior=np.zeros((n, len(self.art.store.zones))),
+            consistency=np.zeros(n),
         )
         for s, e in _segments(~cut):
             part = self.smoother(dt, from_entrance=s == 0).run(_slice(obs, s, e))
@@ -106,6 +124,14 @@ class Localizer:
             track.position_sigma_m[s:e] = part.position_sigma_m
             if part.zone_posterior is not None and track.zone_posterior is not None:
                 track.zone_posterior[s:e] = part.zone_posterior
+            if part.consistency is not None and track.consistency is not None:
+                track.consistency[s:e] = part.consistency
+        if judge_video and int((~cut).sum()) >= CONSISTENCY_MIN_FRAMES:
+            track.path_consistency = self.path_consistency(track, ~cut)
+            floor = self.art.ood.path_min
+            if floor is not None and track.path_consistency < floor:
+                cut = np.ones(n, bool)
+        track.out_of_store = flags | cut
         self._hold_unlocalized(track, cut)
         loc = ~cut
         exact = zone_of_points(self.art.store, track.xy).astype(np.int64)

@@ -111,6 +111,15 @@ class SmoothedTrack:
     zone_confidence: np.ndarray  # [T]
     position_sigma_m: np.ndarray  # [T]
     zone_posterior: np.ndarray | None = None  # [T, Z] posterior mass per zone
+    # [T] log of how much better the track's prediction (the past frames moved by the motion
+    # model) explains frame t than a uniform guess over the store: high while the evidence
+    # follows a path a cart can drive, about 0 or below when it jumps around the plan (frames of
+    # another store with look-alike shelves, or a track that is lost).
+    consistency: np.ndarray | None = None
+    # [T] True for frames judged not of this store (their own evidence, or the whole video's)
+    out_of_store: np.ndarray | None = None
+    # the whole video's normalized track consistency (evidence.path_consistency), when judged
+    path_consistency: float | None = None
 
 
 class SequenceSmoother:
@@ -258,6 +267,7 @@ class SequenceSmoother:
             zone_confidence=np.zeros(n),
             position_sigma_m=np.zeros(n),
             zone_posterior=np.zeros((n, self.grid.n_zones)),
+            consistency=np.zeros(n),
         )
         if n == 0:
             return out
@@ -289,6 +299,7 @@ class SequenceSmoother:
         alphas = []
         keep = (e - s) * self.free.numel() * self.p.n_heading <= EMISSION_CACHE_FLOATS
         emissions: list[torch.Tensor] = []
+        n_states = float(self.free.sum()) * self.p.n_heading
         a = prior
         for t in range(s, e):
             if t > s or s > 0:
@@ -298,6 +309,10 @@ class SequenceSmoother:
                 emissions.append(em)
             a = a * em
             tot = a.sum()
+            if out.consistency is not None:
+                # a sums to 1 before the emission; a uniform state would give mean(em)
+                uniform = float(em.sum()) / n_states
+                out.consistency[t] = math.log(max(float(tot), 1e-300) / max(uniform, 1e-300))
             a = a / tot if tot > 0 else prior.clone()
             # Denormal floats make convolutions ~10x slower; such mass is meaningless anyway.
             a = torch.where(a < _TINY, 0.0, a)

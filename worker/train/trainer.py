@@ -25,7 +25,7 @@ from worker.localize.backbone import (
 )
 from worker.localize.dataset import FrameSet
 from worker.localize.errors import LocalizationError
-from worker.localize.evidence import OodModel, fit_ood
+from worker.localize.evidence import PATH_FACTOR, PATH_MIN_BLOCKS, OodModel, fit_ood
 from worker.localize.metrics import position_errors, summarize
 from worker.localize.model import PoseModel, PoseZoneHead, npp_loss
 from worker.localize.retrieval import RetrievalIndex
@@ -281,6 +281,7 @@ def _fit_calibration(
     block = (pos_in_run // cfg.val_block + frames.run * 7919)[va]
     dt = frames.step_seconds(1.0 / 3.0)
     confs, hits = [], []
+    paths: list[float] = []
     blocks = np.unique(block)
     # At most 40 blocks (1200 frames): enough bins for an isotonic fit, bounded training time.
     blocks = blocks[:: max(1, int(np.ceil(len(blocks) / 40)))]
@@ -289,7 +290,9 @@ def _fit_calibration(
         if len(rows) < 2:
             continue
         _, obs, _ = loc.observations(clean[rows].astype(np.float32))
-        track = loc.smooth(obs, dt)
+        # a validation block is a stretch of a mapping run, not a whole video to judge
+        track = loc.smooth(obs, dt, judge_video=False)
+        paths.append(loc.path_consistency(track, track.zone_id >= 0))
         keep = track.zone_id >= 0
         confs.append(track.zone_confidence[keep])
         hits.append(track.zone_id[keep] == frames.zone[rows][keep])
@@ -299,6 +302,8 @@ def _fit_calibration(
     cal = fit_isotonic(conf, hit)
     if len(conf):
         cal["val_ece_raw"] = reliability(conf, hit)[0]
+    # the store's own track consistency on unseen stretches: the floor of the whole-video test
+    cal["path_consistency_blocks"] = [round(v, 4) for v in paths]
     return cal
 
 
@@ -385,7 +390,15 @@ def train_store_model(
     }
     save_artifact(out_dir, pose=pose, index=index, store=store, config=config, metrics=metrics)
     cal = _fit_calibration(Path(out_dir), idx_tr, clean, va, frames, cfg, extractor, progress)
+    blocks_pc = cal.pop("path_consistency_blocks", [])
     config["calibration"] = cal
+    if blocks_pc:
+        if len(blocks_pc) >= PATH_MIN_BLOCKS:
+            ood.path_min = float(PATH_FACTOR * np.median(blocks_pc))
+        ood.stats["path_consistency_q10_50_90"] = [
+            float(np.quantile(blocks_pc, q)) for q in (0.1, 0.5, 0.9)
+        ]
+        config["ood"] = ood.to_dict()
     metrics["calibration"] = {k: v for k, v in cal.items() if k not in ("x", "y")}
     metrics["train_seconds"] = round(time.perf_counter() - t0, 1)
     save_artifact(out_dir, pose=pose, index=index, store=store, config=config, metrics=metrics)

@@ -1,0 +1,1 @@
+"""Scripts of parameter sweeps and method diagnostics (each says which data it looked at)."""
