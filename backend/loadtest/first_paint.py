@@ -2,7 +2,9 @@
 
 Each run signs in from the login page in a fresh Chromium context (no cached bundle, as on a
 first visit) and times, from the login answer: the stores list, the heatmap's answer, the heatmap
-drawn (first paint), and every panel ready. The baseline, run in the same process right after
+painted (first paint: the page marks its own clock at the login answer and once the frame that
+shows the heat has been painted; the test driver's own sighting is printed beside it, since its
+polling lags while the page is busy), and every panel ready. The baseline, run in the same process right after
 each browser run, is the same API sequence without a browser (sign in, stores, the heatmap with
 the exact query the page sent): the ratio says how much of the wait is the page itself (bundle,
 rendering) and how much the API. The first run after the server starts is reported on its own
@@ -49,11 +51,14 @@ class PaintRun:
     login_s: float  # click -> login answer (password hashing)
     stores_s: float
     heatmap_api_s: float  # the heatmap request's own duration
-    first_paint_s: float
+    first_paint_s: float  # the heatmap's first painted frame, in the page's own clock
+    seen_s: float  # when the test driver saw it (its polling lags while the page is busy)
     all_panels_s: float
     api_calls: int
     calls_before_paint: list[str]
     heatmap_url: str
+    # every request of the page after the login answer: (name, started s, finished s)
+    timeline: list[tuple[str, float, float]]
 
 
 def first_paint_once(browser: Any, base_url: str, user: str, password: str, path: str) -> PaintRun:
@@ -70,6 +75,18 @@ def first_paint_once(browser: Any, base_url: str, user: str, password: str, path
         done: dict[str, float] = {}
         started: dict[str, float] = {}
         heatmap_url: list[str] = []
+
+        every: list[tuple[str, float]] = []
+        ended: dict[str, float] = {}
+
+        def on_any(r: Any) -> None:
+            every.append((r.url.split("?")[0].rsplit("/", 1)[-1] or "/", time.perf_counter()))
+
+        def on_any_done(r: Any) -> None:
+            ended.setdefault(r.url.split("?")[0].rsplit("/", 1)[-1] or "/", time.perf_counter())
+
+        page.on("request", on_any)
+        page.on("requestfinished", on_any_done)
 
         def on_request(r: Any) -> None:
             if "/api/" in r.url:
@@ -94,15 +111,29 @@ def first_paint_once(browser: Any, base_url: str, user: str, password: str, path
         page.get_by_test_id("compare-cards").wait_for(state="visible", timeout=60_000)
         t_all = time.perf_counter()
         signed_in = done["auth/login"]
+        page.wait_for_function(
+            "() => performance.getEntriesByName('egocart:heatmap-painted').length > 0",
+            timeout=10_000,
+        )
+        in_page = page.evaluate(
+            """() => performance.getEntriesByName('egocart:heatmap-painted')[0].startTime
+                   - performance.getEntriesByName('egocart:signed-in')[0].startTime"""
+        )
         return PaintRun(
             login_s=signed_in - t0,
             stores_s=done.get("stores", t_paint) - signed_in,
             heatmap_api_s=done["analytics/heatmap"] - started["analytics/heatmap"],
-            first_paint_s=t_paint - signed_in,
+            first_paint_s=float(in_page) / 1000.0,
+            seen_s=t_paint - signed_in,
             all_panels_s=t_all - signed_in,
             api_calls=len(calls),
             calls_before_paint=before_paint,
             heatmap_url=heatmap_url[0] if heatmap_url else "",
+            timeline=[
+                (n, round(t - signed_in, 3), round(ended.get(n, t_all) - signed_in, 3))
+                for n, t in every
+                if t >= signed_in - 0.5
+            ],
         )
     finally:
         context.close()
@@ -130,6 +161,7 @@ def _summary(runs: list[PaintRun], base: list[float]) -> dict[str, Any]:
         "warm_first_paint_median_s": statistics.median(paints),
         "warm_first_paint_max_s": max(paints),
         "warm_all_panels_median_s": statistics.median(r.all_panels_s for r in warm),
+        "warm_seen_median_s": statistics.median(r.seen_s for r in warm),
         "warm_api_median_s": statistics.median(warm_base),
         "ratio_median": statistics.median(ratios) if ratios else None,
         "ratio_max": max(ratios) if ratios else None,
@@ -228,6 +260,7 @@ def bench_first_paint(
         "warm paint max s",
         "API alone s",
         "paint / API",
+        "seen by driver s",
         "all panels s",
         "load",
     ):
@@ -240,6 +273,7 @@ def bench_first_paint(
             f"{r['warm_first_paint_max_s']:.2f}",
             f"{r['warm_api_median_s']:.3f}",
             f"{r['ratio_median']:.1f}x" if r["ratio_median"] else "–",
+            f"{r['warm_seen_median_s']:.2f}",
             f"{r['warm_all_panels_median_s']:.2f}",
             r["load_at_start"],
         )
@@ -251,6 +285,12 @@ def bench_first_paint(
         f"worst {worst:.2f} s ({'met' if worst <= GOAL_S else 'NOT met'}); "
         f"{idle['api_calls']} API calls; requests before the paint: "
         + ", ".join(idle["runs"][-1]["calls_before_paint"])
+    )
+    last = idle["runs"][-1]
+    console.print(
+        f"last idle run, first paint at {last['first_paint_s']:.2f} s; requests (started -> "
+        "finished, s after the login answer): "
+        + "; ".join(f"{n} {a:.2f}->{b:.2f}" for n, a, b in last["timeline"])
     )
     if json_out:
         json_out.write_text(json.dumps(results, indent=2))

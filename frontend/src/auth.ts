@@ -39,6 +39,8 @@ window.addEventListener("egocart:unauthorized", () => {
 export async function login(username: string, password: string): Promise<string | null> {
   const r = await calls.login(username, password);
   if (r.state === "ok") {
+    // the page's own clock for `egocart bench first-paint` (see FloorPlan's heatmap mark)
+    performance.mark("egocart:signed-in");
     set({ state: "user", user: r.data.user });
     return null;
   }

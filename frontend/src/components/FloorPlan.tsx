@@ -1,7 +1,7 @@
 // The store drawn in its own frame: x right, y up, metres, origin at the floor
 // plan's bottom-left. SVG's y grows downwards, so every y is flipped here.
 import type { ComponentChildren } from "preact";
-import { useMemo } from "preact/hooks";
+import { useEffect, useMemo } from "preact/hooks";
 import type { HeatmapGrid, Store } from "../api/client";
 import { heat, heatAlpha } from "./colors";
 
@@ -141,6 +141,14 @@ export function FloorPlan(props: {
   const H = store.height_m * PX_PER_M;
   const heatImg = useMemo(() => (props.heatmap ? heatmapImage(props.heatmap, store) : null), [props.heatmap, store]);
   const obs = useMemo(() => (props.shelves ? obstacles(store) : []), [props.shelves, store]);
+  // The first frame that shows the heat: measured in the page's own clock (a test driver's
+  // polling lags while the main thread is busy), read by `egocart bench first-paint`.
+  useEffect(() => {
+    if (!heatImg) return;
+    // a task queued from the frame callback runs once that frame has been painted
+    const id = requestAnimationFrame(() => setTimeout(() => performance.mark("egocart:heatmap-painted"), 0));
+    return () => cancelAnimationFrame(id);
+  }, [heatImg]);
   const toMetres = (e: MouseEvent): [number, number] | null => {
     const svg = e.currentTarget as SVGSVGElement;
     const pt = svg.createSVGPoint();
