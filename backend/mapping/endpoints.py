@@ -5,7 +5,7 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Any
 
-from fastapi import APIRouter, HTTPException, Request, Response
+from fastapi import APIRouter, HTTPException, Query, Request, Response
 from pydantic import BaseModel, ConfigDict, Field
 
 from backend.api.deps import DbSession, SettingsDep
@@ -174,7 +174,13 @@ def transform_piece(
 
 
 @router.post("/mapping/accept", response_model=JobOut, status_code=202)
-def accept_mapping(store_id: str, request: Request, db: DbSession, settings: SettingsDep) -> Any:
+def accept_mapping(
+    store_id: str,
+    request: Request,
+    db: DbSession,
+    settings: SettingsDep,
+    epochs: int = Query(30, ge=1, le=200, description="Training epochs (fewer: a quick check)."),
+) -> Any:
     """Write labels from the placed pieces and train (then activate) a model: a job."""
     if db.get(service.Store, store_id) is None:
         raise HTTPException(404, f"no store {store_id!r}")
@@ -184,6 +190,7 @@ def accept_mapping(store_id: str, request: Request, db: DbSession, settings: Set
             settings=settings,
             store_id=store_id,
             user_id=getattr(request.state, "user_id", None),
+            epochs=epochs,
         )
     except UploadError as exc:
         raise HTTPException(exc.status, str(exc)) from exc

@@ -169,14 +169,16 @@ def queue_map(db: Session, *, settings: Settings, mv: MappingVideo, user_id: int
     return job
 
 
-def queue_accept(db: Session, *, settings: Settings, store_id: str, user_id: int | None) -> Job:
+def queue_accept(
+    db: Session, *, settings: Settings, store_id: str, user_id: int | None, epochs: int = 30
+) -> Job:
     mapped = list_mapping_videos(db, store_id, state=MappingState.mapped.value)
     if not mapped:
         raise UploadError("no mapped video yet: upload mapping videos and map them first", 409)
     return queue.enqueue(
         db,
         kind="map",
-        payload={"action": "accept"},
+        payload={"action": "accept", "epochs": int(epochs)},
         store_id=store_id,
         created_by=user_id,
         max_attempts=1,

@@ -255,5 +255,5 @@ def test_first_paint_after_login(browser: Browser, context: BrowserContext, stac
     assert "simulated" in run.heatmap_url  # the page asked for what its URL says
     # How long it takes is printed, not asserted: wall-clock limits in tests fail on a busy
     # machine. `egocart bench first-paint` measures it against the API alone in one run.
-    assert 0 < run.stores_s <= run.seen_s <= run.all_panels_s and 0 < run.first_paint_s
+    assert 0 < run.stores_s <= run.seen_s <= run.all_panels_s and run.first_paint_s > 0
     assert run.api_calls > 3 and api > 0

@@ -131,6 +131,22 @@ def test_admin_maps_a_store_from_its_video(
     )
     assert r.status_code == 422
     assert client.get("/api/stores/demo").json()["has_model"] is False
-    r = client.post("/api/stores/demo/mapping/accept")
-    assert r.status_code == 202 and r.json()["kind"] == "map"
-    # (running that job trains a model: minutes of CPU, left to `egocart train`'s own tests)
+    assert client.get("/api/stores/demo/models").json() == []
+    # accept: labels from the placed pieces, then a model trained on them (few epochs: the
+    # story, not the accuracy) registered and activated by the same job
+    r = client.post("/api/stores/demo/mapping/accept", params={"epochs": 2})
+    assert r.status_code == 202 and r.json()["kind"] == "map", r.text
+    job_id = r.json()["id"]
+    subprocess.run(
+        [sys.executable, "-m", "backend.cli", "worker", "--exit-when-idle"],
+        env=settings_env(settings),
+        check=True,
+        timeout=900,
+    )
+    job = client.get(f"/api/jobs/{job_id}").json()
+    assert job["state"] == "succeeded", job
+    assert client.get("/api/stores/demo").json()["has_model"] is True
+    versions = client.get("/api/stores/demo/models").json()
+    assert len(versions) == 1 and versions[0]["active"] is True, versions
+    labels = settings.data_dir / "mapping" / "demo" / "labels"
+    assert any(p.name.startswith("train_set") for p in labels.rglob("*")), list(labels.rglob("*"))
