@@ -38,6 +38,10 @@ BENCHES: dict[str, tuple[str, str]] = {
         "worker.localize.bench:bench_calibration",
         "Zone-confidence calibration (ECE) on held-out runs; writes the reliability diagram.",
     ),
+    "backbone": (
+        "worker.localize.bench:bench_backbone",
+        "Feature extractor frames/s: fused forward vs the package's own.",
+    ),
     "analytics": ("backend.analytics.bench:bench_analytics", "Analytics latency vs pandas."),
     "load": ("backend.loadtest.bench:bench_load", "Concurrent dashboard users and uploads."),
     "first-paint": (

@@ -51,6 +51,26 @@ def test_backbone_is_the_imagenet_lite0_from_the_package() -> None:
     assert feats.shape == (1, FEATURE_DIM)
 
 
+def test_the_fused_backbone_computes_the_packages_features() -> None:
+    """Inference folds BatchNorm into the convolutions and merges pads (2x faster on one core):
+    on rendered store frames the features match the package's own forward to float rounding."""
+    from worker.sim.render import Renderer
+    from worker.sim.store import build_demo_store
+
+    store = build_demo_store()
+    r = Renderer(store, 320, 240)
+    poses = [(3.0, 2.0, 1.0, 0.0), (10.5, 6.0, 0.0, 1.0), (6.0, 12.0, -0.7, -0.7)]
+    imgs = [r.render(*p)[0][..., ::-1].copy() for p in poses]
+    ex = FeatureExtractor()
+    x = preprocess(imgs)
+    with torch.inference_mode():
+        fused, package = ex(x), ex.reference(x)
+    assert fused.shape == package.shape == (3, FEATURE_DIM)
+    assert float(package.abs().max()) > 1.0, "real activations, not zeros"
+    assert torch.allclose(fused, package, atol=1e-4, rtol=1e-4)
+    assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in ex.fused.modules())
+
+
 def test_metrics_record_the_epochs_that_ran(tmp_path) -> None:  # type: ignore[no-untyped-def]
     """A small store trains past the requested epochs to reach min_steps; metrics.json says so
     (it recorded the configured number)."""

@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 from collections.abc import Sequence
+from typing import Any
 
 import cv2
 import numpy as np
 import torch
 from torch import nn
+from torch.nn import functional as F
 
 # EfficientNet-Lite's preprocessing (the TF reference uses mean 127, std 128 on 0..255 RGB).
 _MEAN = 127.0
@@ -35,15 +37,109 @@ def load_backbone() -> nn.Module:
     return net.to(memory_format=torch.channels_last)
 
 
+class FusedConv(nn.Module):
+    """A frozen conv with its BatchNorm folded in (eval statistics) and an optional ReLU6.
+
+    The package's convolutions pad in a separate op ("same" padding computed for 224x224) and
+    its BatchNorms and ReLU6s each make a pass over the tensor: in a profile of training they
+    were half of the backbone's time. Here a symmetric pad becomes the conv's own padding and
+    only the asymmetric ones (stride-2 convs) keep an explicit pad; the arithmetic is the same
+    up to float rounding (tests/localize/test_model.py compares the features)."""
+
+    def __init__(self, conv: nn.Conv2d, bn: nn.BatchNorm2d | None, relu6: bool) -> None:
+        super().__init__()
+        w = conv.weight.detach().clone()
+        b = (
+            conv.bias.detach().clone()
+            if conv.bias is not None
+            else torch.zeros(w.shape[0], dtype=w.dtype)
+        )
+        if bn is not None:
+            assert bn.running_mean is not None and bn.running_var is not None
+            scale = bn.weight.detach() / torch.sqrt(bn.running_var + bn.eps)
+            w = w * scale.reshape(-1, 1, 1, 1)
+            b = (b - bn.running_mean) * scale + bn.bias.detach()
+        self.weight = nn.Parameter(w.contiguous(memory_format=torch.channels_last), False)
+        self.bias = nn.Parameter(b, False)
+        self.stride, self.dilation, self.groups = conv.stride, conv.dilation, conv.groups
+        pad = getattr(conv, "static_padding", None)
+        lrtb = tuple(int(v) for v in pad.padding) if isinstance(pad, nn.ZeroPad2d) else (0,) * 4
+        left, right, top, bottom = lrtb
+        own = conv.padding if isinstance(conv.padding, tuple) else (0, 0)
+        if (left, top) == (right, bottom):
+            self.pre: tuple[int, ...] | None = None
+            self.padding = (top + int(own[0]), left + int(own[1]))
+        else:
+            self.pre, self.padding = lrtb, (int(own[0]), int(own[1]))
+        self.relu6 = relu6
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        if self.pre is not None:
+            x = F.pad(x, self.pre)
+        x = F.conv2d(
+            x, self.weight, self.bias, self.stride, self.padding, self.dilation, self.groups
+        )
+        return F.hardtanh_(x, 0.0, 6.0) if self.relu6 else x
+
+
+class _FusedBlock(nn.Module):
+    def __init__(self, block: nn.Module) -> None:
+        super().__init__()
+        args: Any = block._block_args
+        if getattr(block, "has_se", False):
+            raise ValueError("squeeze-excitation blocks are not fused (Lite0 has none)")
+        self.expand = (
+            FusedConv(block._expand_conv, block._bn0, True)  # type: ignore[arg-type]
+            if args.expand_ratio != 1
+            else None
+        )
+        self.depthwise = FusedConv(block._depthwise_conv, block._bn1, True)  # type: ignore[arg-type]
+        self.project = FusedConv(block._project_conv, block._bn2, False)  # type: ignore[arg-type]
+        self.skip = bool(
+            block.id_skip and args.stride in (1, [1]) and args.input_filters == args.output_filters
+        )
+
+    def forward(self, inputs: torch.Tensor) -> torch.Tensor:
+        x = self.expand(inputs) if self.expand is not None else inputs
+        x = self.project(self.depthwise(x))
+        return x + inputs if self.skip else x
+
+
+class FusedBackbone(nn.Module):
+    """EfficientNet-Lite0's feature layers for inference only (frozen: BatchNorm folded, eval
+    mode, no drop-connect), computing the same features as `net.extract_features`."""
+
+    def __init__(self, net: nn.Module) -> None:
+        super().__init__()
+        if not isinstance(net._swish, nn.ReLU6):  # type: ignore[attr-defined]
+            raise ValueError("only the ReLU6 (Lite) variants are fused")
+        self.stem = FusedConv(net._conv_stem, net._bn0, True)  # type: ignore[arg-type]
+        blocks: Any = net._blocks
+        self.blocks = nn.ModuleList(_FusedBlock(b) for b in blocks)
+        self.head = FusedConv(net._conv_head, net._bn1, True)  # type: ignore[arg-type]
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        x = self.stem(x)
+        for b in self.blocks:
+            x = b(x)
+        return self.head(x)
+
+
 class FeatureExtractor(nn.Module):
-    """Backbone conv features pooled to a GRID x GRID layout and flattened."""
+    """Backbone conv features pooled to a GRID x GRID layout and flattened (the fused backbone;
+    the backbone is never trained)."""
 
     def __init__(self, backbone: nn.Module | None = None) -> None:
         super().__init__()
         self.backbone = backbone if backbone is not None else load_backbone()
+        self.fused = FusedBackbone(self.backbone.eval())
         self.pool = nn.AdaptiveAvgPool2d(GRID)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return torch.flatten(self.pool(self.fused(x)), 1)
+
+    def reference(self, x: torch.Tensor) -> torch.Tensor:
+        """The package's own (unfused) forward, for checking the fused one."""
         f = self.backbone.extract_features(x)  # type: ignore[operator]
         return torch.flatten(self.pool(f), 1)
 

@@ -699,3 +699,53 @@ def bench_calibration(
     if json_out:
         json_out.parent.mkdir(parents=True, exist_ok=True)
         json_out.write_text(json.dumps(result, indent=2) + "\n")
+
+
+@click.command("backbone")
+@click.option("--frames", default=256, show_default=True, type=int, help="Frames per timing.")
+@click.option("--rounds", default=3, show_default=True, type=int, help="Alternating rounds.")
+@click.option("--threads", default="1,2", show_default=True, help="torch thread counts to time.")
+def bench_backbone(frames: int, rounds: int, threads: str) -> None:
+    """The feature extractor's fused forward (BatchNorm folded, pads merged) against the
+    package's own forward on the same rendered frames, alternating in one process."""
+    import torch
+
+    from worker.localize.backbone import FeatureExtractor, preprocess
+    from worker.sim.render import Renderer
+    from worker.sim.store import build_demo_store
+
+    store = build_demo_store()
+    r = Renderer(store, 320, 240, seed=0)
+    rng = np.random.default_rng(0)
+    imgs: list[np.ndarray] = []
+    while len(imgs) < min(frames, 64):
+        x, y = rng.uniform([1.0, 1.0], [store.width_m - 1, store.height_m - 1])
+        a = rng.uniform(0, 2 * np.pi)
+        try:
+            imgs.append(
+                r.render(float(x), float(y), float(np.cos(a)), float(np.sin(a)))[0][..., ::-1]
+            )
+        except ValueError:
+            continue  # a pose inside a shelf
+    batch = [imgs[i % len(imgs)] for i in range(frames)]
+    ex = FeatureExtractor()
+    x = preprocess(batch)
+    with torch.inference_mode():
+        diff = float((ex(x[:64]) - ex.reference(x[:64])).abs().max())
+        click.echo(f"{frames} frames at {tuple(x.shape[2:])}, max |fused - package| {diff:.2e}")
+        for n in (int(t) for t in threads.split(",")):
+            torch.set_num_threads(n)
+            ex(x[:64])
+            ex.reference(x[:64])
+            secs: dict[str, list[float]] = {"package": [], "fused": []}
+            for _ in range(rounds):
+                for name, fn in (("package", ex.reference), ("fused", ex)):
+                    t0 = time.perf_counter()
+                    for s in range(0, frames, 64):
+                        fn(x[s : s + 64])
+                    secs[name].append(time.perf_counter() - t0)
+            pk, fu = min(secs["package"]), min(secs["fused"])
+            click.echo(
+                f"threads {n}: package {frames / pk:6.1f} frames/s, fused {frames / fu:6.1f} "
+                f"frames/s, fused / package time {fu / pk:.2f} (best of {rounds})"
+            )
