@@ -8,7 +8,9 @@ from pathlib import Path
 import cv2
 import numpy as np
 
-CASCADES = ("haarcascade_frontalface_default.xml", "haarcascade_profileface.xml")
+# alt2 rather than "default" for frontal faces: on the drawn faces it finds 36 of 36 where default
+# found 28 at a larger working size (python -m worker.sweeps.face_detector, docs/throughput.md).
+CASCADES = ("haarcascade_frontalface_alt2.xml", "haarcascade_profileface.xml")
 
 
 @lru_cache(maxsize=1)
@@ -24,12 +26,13 @@ def _detectors() -> tuple[cv2.CascadeClassifier, ...]:
 
 
 # The detectors run on a copy at most this wide, whatever the frame's size; boxes are scaled back
-# to the frame. The playback frames are 320 px wide, so this is 0.8x of them: measured on the
-# drawn faces of tests/support/faces.py at 12 sizes x 3 positions, 0.8x with minNeighbors=3
-# finds every face that the former full 320 px pass with minNeighbors=4 found, plus 7 more, in
-# about 0.65x its time (docs/throughput.md); 0.75x and 0.7x lost faces. Faces smaller than about
-# 30 px in a 320 px frame (the 24 px Haar window / 0.8) are below what either setting detects.
-WORK_WIDTH = 256
+# to the frame. The playback frames are 320 px wide, so this is 0.6x of them. Chosen by
+# `python -m worker.sweeps.face_detector` on the drawn faces of worker.privacy.drawn (12 sizes x
+# 3 positions) and demo-store frames: alt2 at 192 px finds all 36 drawn faces (the former
+# default cascade at 256 px found 28) in about a third of the former time per frame, with no
+# false detection on store frames. The cost: the smallest face either cascade can see (its 20 px
+# window / 0.6) is about 33 px in a 320 px frame, where the former profile pass saw 25 px.
+WORK_WIDTH = 192
 MIN_NEIGHBORS = 3
 
 
