@@ -31,9 +31,12 @@ import cv2
 
 from backend.loadtest.hog import cpu_hog
 
-# "face blur" is the wait for the playback frames after localization: blurring runs on a thread
-# beside decoding, inference and smoothing, and only what is left then adds to the job's time.
-STAGES = ("probe", "decode", "infer", "smooth", "face blur", "write")
+# "decode + infer" is the one streaming pass (decoding, the backbone batch by batch, the heads);
+# "face blur" is what the job waits for the playback frames: blurring runs on threads beside that
+# pass and the smoothing, and only the pass's waits for room in their queue and what is left
+# after smoothing add to the job's time.
+STAGES = ("probe", "decode + infer", "smooth", "face blur", "write")
+_STAGE_OF = {"frames": "face blur", "decode": "decode + infer", "infer": "decode + infer"}
 
 
 @dataclass
@@ -115,11 +118,11 @@ def run_jobs_in_process(
     from worker.localize.pipeline import _cached_localizer
     from worker.video.thumbnails import PlaybackWriter
 
-    blur_s = [0.0]
+    blur_s = [0.0, 0.0]  # blur threads' seconds, the decode pass's waits for them
 
     class TimedWriter(PlaybackWriter):
         def commit(self) -> dict[str, int]:
-            blur_s[0] = self.seconds
+            blur_s[:] = [self.seconds, self.waited]
             return super().commit()
 
     class TimedContext(JobContext):
@@ -142,7 +145,7 @@ def run_jobs_in_process(
                 raise click.ClickException("the bench's upload made no localize job")
             ctx = TimedContext(job=job, worker_id="bench", settings=settings, queue=queue)
             ctx.marks = []
-            blur_s[0] = 0.0
+            blur_s[:] = [0.0, 0.0]
             _cached_localizer.cache_clear()  # each job child loads the model: so does each run
             t0 = time.perf_counter()
             job_mod.run(ctx)
@@ -151,8 +154,13 @@ def run_jobs_in_process(
             stages: dict[str, float] = {}
             marks = [*ctx.marks, ("end", end)]
             for (stage, a), (_, b) in itertools.pairwise(marks):
-                key = "face blur" if stage == "frames" else stage
+                key = _STAGE_OF.get(stage, stage)
                 stages[key] = stages.get(key, 0.0) + (b - a)
+            # the decode pass waited for the blur threads when their queue was full: that is
+            # face blurring's time, not decoding's
+            waited = min(blur_s[1], stages.get("decode + infer", 0.0))
+            stages["decode + infer"] = stages.get("decode + infer", 0.0) - waited
+            stages["face blur"] = stages.get("face blur", 0.0) + waited
             stages["probe"] = stages.get("probe", 0.0) + (marks[0][1] - t0)
             out.append(JobTiming(path.name, size, video_s, end - t0, stages, blur_s[0]))
     finally:
@@ -314,7 +322,7 @@ def bench_throughput(
         for s in STAGES:
             table.add_column(s, justify="right")
         table.add_column("total", justify="right")
-        table.add_column("blur thread", justify="right")
+        table.add_column("blur threads", justify="right")
         table.add_column("× real time", justify="right")
         table.add_column("hog / idle", justify="right")
         for size in result["runs"]["idle"]["by_size"]:

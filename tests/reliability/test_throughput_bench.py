@@ -46,7 +46,7 @@ def test_throughput_bench_on_the_tiny_store(tmp_path: Path) -> None:
         for size in by_size.values():
             assert size["realtime_factor"] > 0
             stages = size["stages_s_per_video_minute"]
-            assert stages["infer"] > 0 and stages["decode"] > 0 and stages["face blur"] >= 0
+            assert stages["decode + infer"] > 0 and stages["face blur"] >= 0
             assert size["blur_thread_s_per_video_minute"] > 0, "faces were looked for"
             # the stages cover the job: their sum is its wall time
             assert sum(stages.values()) == pytest.approx(size["wall_s_per_video_minute"], rel=0.02)

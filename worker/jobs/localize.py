@@ -89,11 +89,12 @@ def run(ctx: JobContext) -> None:
     from worker.localize.pipeline import localize_video
     from worker.threads import apply_thread_limits
 
-    apply_thread_limits()  # torch is loaded now: size its pool for this slot
+    threads = apply_thread_limits()  # torch is loaded now: size its pool for this slot
 
     # One decode pass: each sampled frame goes to the model and, at playback size with faces
     # blurred, into the session's frame folder (the same frames as the trajectory's points).
-    playback = PlaybackWriter(settings.frames_dir / sid)
+    # Face detection gets the slot's threads beside the backbone's: it is the larger share.
+    playback = PlaybackWriter(settings.frames_dir / sid, workers=threads)
     try:
         table = localize_video(
             path,

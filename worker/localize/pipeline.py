@@ -20,7 +20,8 @@ from backend.domain.trajectory import points_table
 from worker.localize.artifact import load_artifact
 from worker.localize.errors import LocalizationError
 from worker.localize.localizer import Localizer
-from worker.localize.video import decode_sampled
+from worker.localize.video import resize_for_model
+from worker.video.decode import DecodeError, iter_sampled_frames, open_video
 
 ProgressFn = Callable[[float, str], None]
 # Called with (source frame index, seconds, full-resolution BGR frame) for every sampled frame
@@ -67,51 +68,64 @@ def localize_video_timed(
 ) -> tuple[pa.Table, dict[str, float]]:
     """localize_video plus the seconds spent in each stage.
 
-    Stages: decode (the one pass over the video), frames (time inside `on_frame`, i.e.
-    playback frames and face detection, measured within the decode pass), infer, smooth, write.
+    Stages: decode (the one pass over the video), frames (time inside `on_frame`: handing the
+    frame to the playback writer), infer (the backbone, batch by batch inside the same pass, then
+    the heads and retrieval), smooth, write.
     """
     if sample_fps <= 0:
         raise LocalizationError(f"sample rate must be positive, got {sample_fps}")
     loc = get_localizer(model_dir)
     _check_store(store, loc.art.store)
-    times: dict[str, float] = {}
-    t0 = time.perf_counter()
+    times = {"decode": 0.0, "frames": 0.0, "infer": 0.0}
     progress(0.0, "decode")
-    sink_s = 0.0
+    # One streaming pass: each sampled frame goes to `on_frame` (playback frames and face
+    # detection, which run on the sink's own threads) and, batch by batch, through the backbone
+    # while the video is still being decoded, so the cores are busy with both at once instead of
+    # decoding everything, then inferring, then waiting for the face blur.
+    feats: list[np.ndarray] = []
+    batch: list[np.ndarray] = []
+    index: list[int] = []
 
-    def timed_sink(idx: int, t: float, frame: np.ndarray) -> None:
-        nonlocal sink_s
+    def flush() -> None:
         s0 = time.perf_counter()
-        assert on_frame is not None
-        on_frame(idx, t, frame)
-        sink_s += time.perf_counter() - s0
+        feats.append(loc.features(batch, batch_size))
+        batch.clear()
+        times["infer"] += time.perf_counter() - s0
 
-    dec = decode_sampled(
-        Path(video_path),
-        sample_fps,
-        loc.art.input_hw,
-        lambda f: progress(30.0 * f, "decode"),
-        on_frame=timed_sink if on_frame is not None else None,
-    )
-    times["decode"] = time.perf_counter() - t0 - sink_s
-    times["frames"] = sink_s
+    t_loop = time.perf_counter()
+    try:
+        cap, fps, total = open_video(Path(video_path))
+        cap.release()
+        for i, t, img in iter_sampled_frames(Path(video_path), sample_fps):
+            if on_frame is not None:
+                s0 = time.perf_counter()
+                on_frame(i, t, img)
+                times["frames"] += time.perf_counter() - s0
+            batch.append(resize_for_model(img, loc.art.input_hw))
+            index.append(i)
+            if len(batch) == batch_size:
+                flush()
+                if total > 0:
+                    progress(min(80.0, 80.0 * i / total), "infer")
+    except DecodeError as exc:
+        raise LocalizationError(str(exc)) from exc
+    if batch:
+        flush()
+    if not index:
+        raise LocalizationError(f"video {video_path} has no decodable frames")
+    times["decode"] = time.perf_counter() - t_loop - times["frames"] - times["infer"]
 
     t0 = time.perf_counter()
-    progress(30.0, "infer")
-    n = len(dec.frames)
-    feats = np.empty((n, 0), np.float32)
-    chunks = []
-    for s in range(0, n, batch_size):
-        chunks.append(loc.features(dec.frames[s : s + batch_size], batch_size))
-        progress(30.0 + 50.0 * min(1.0, (s + batch_size) / n), "infer")
-    feats = np.concatenate(chunks)
-    _, obs, _ = loc.observations(feats)
-    times["infer"] = time.perf_counter() - t0
+    n = len(index)
+    frame_index = np.asarray(index, np.int64)
+    t_s = frame_index / fps
+    _, obs, _ = loc.observations(np.concatenate(feats))
+    times["infer"] += time.perf_counter() - t0
 
     t0 = time.perf_counter()
     progress(80.0, "smooth")
     # Sampling is uniform in time, so one step is 1/sample_fps (or the video's own step if slower).
-    dt = float(np.median(np.diff(dec.t))) if n > 1 else 1.0 / sample_fps
+    dt = float(np.median(np.diff(t_s))) if n > 1 else 1.0 / sample_fps
     track = loc.smooth(obs, dt)
     times["smooth"] = time.perf_counter() - t0
 
@@ -119,8 +133,8 @@ def localize_video_timed(
     progress(95.0, "write")
     table = points_table(
         store_id=store.slug,
-        frame_index=dec.frame_index,
-        t=dec.t,
+        frame_index=frame_index,
+        t=t_s,
         xy=track.xy,
         uv=track.uv,
         zone_id=track.zone_id,
