@@ -6,6 +6,7 @@ import hashlib
 import os
 import time
 from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -124,17 +125,29 @@ def extract_features(
     n = len(frames)
     clean = np.empty((n, FEATURE_DIM), np.float16)
     aug = np.empty((n * copies, FEATURE_DIM), np.float16)
-    with torch.inference_mode():
-        for s in range(0, n, batch_size):
-            imgs = [frames.image(i) for i in range(s, min(n, s + batch_size))]
-            batch = list(imgs)
-            for img in imgs:
-                batch += [augment(img, rng) for _ in range(copies)]
-            f = extractor(preprocess(batch, input_hw)).numpy()
-            m = len(imgs)
-            clean[s : s + m] = f[:m]
-            aug[s * copies : (s + m) * copies] = f[m:]
-            progress("features", min(1.0, (s + m) / n))
+
+    def load(s: int) -> tuple[int, torch.Tensor]:
+        imgs = [frames.image(i) for i in range(s, min(n, s + batch_size))]
+        batch = list(imgs)
+        for img in imgs:
+            batch += [augment(img, rng) for _ in range(copies)]
+        return len(imgs), preprocess(batch, input_hw)
+
+    # The next batch is read, augmented and preprocessed on a thread (JPEG decoding and most of
+    # numpy/OpenCV release the GIL) while the backbone runs on this one. Batches are prepared in
+    # order on that one thread, so the random augmentations are the same as without it.
+    starts = list(range(0, n, batch_size))
+    with ThreadPoolExecutor(max_workers=1, thread_name_prefix="features") as pool:
+        nxt = pool.submit(load, starts[0]) if starts else None
+        with torch.inference_mode():
+            for k, s in enumerate(starts):
+                assert nxt is not None
+                m, x = nxt.result()
+                nxt = pool.submit(load, starts[k + 1]) if k + 1 < len(starts) else None
+                f = extractor(x).numpy()
+                clean[s : s + m] = f[:m]
+                aug[s * copies : (s + m) * copies] = f[m:]
+                progress("features", min(1.0, (s + m) / n))
     return clean, aug
 
 
