@@ -81,6 +81,9 @@ def prepare_demo(settings: Settings, *, preset: str = "demo", seed: int = 7) -> 
             "--seed",
             str(seed),
             "--no-mapping-videos",  # the demo does not need them (about 10x the training frames)
+            # nor the test splits (37 % of the frames; `egocart bench localization` says how to
+            # add them, and a store that has them is still current here)
+            "--no-test-splits",
             "--if-stale",
         )
     regenerated = manifest.read_bytes() != before

@@ -191,3 +191,32 @@ def test_no_zone_border_runs_down_a_walkway() -> None:
         assert set(cross.tolist()) == {zone_for_aisle(0, col)}
     front = geometry.zone_of(spec, np.full(20, 15.0), np.linspace(3.1, 4.9, 20))
     assert set(front.tolist()) == {0}
+
+
+def test_a_store_made_without_test_splits_gets_the_same_ones_added_later(
+    tiny_store: Path, tmp_path: Path
+) -> None:
+    """`make demo` skips the test splits (only the localization bench reads them); adding them
+    later with --if-stale writes the frames a full run writes and leaves the rest untouched."""
+    from click.testing import CliRunner
+
+    from worker.sim.cli import generate_cmd
+
+    out = tmp_path / "store"
+    args = ["--out", str(out), "--preset", "tiny", "--seed", "7"]
+    first = CliRunner().invoke(generate_cmd, [*args, "--no-test-splits"])
+    assert first.exit_code == 0, first.output
+    assert not (out / "test_set").exists() and not (out / "test_conditions").exists()
+    assert json.loads((out / "manifest.json").read_text())["test_splits"] is False
+    kept = {k: v for k, v in _digest(out).items() if k != "manifest.json"}
+    mtimes = {p: p.stat().st_mtime_ns for p in (out / "train_set").rglob("*") if p.is_file()}
+
+    # a store without its test splits still serves a request that does not need them
+    again = CliRunner().invoke(generate_cmd, [*args, "--no-test-splits", "--if-stale"])
+    assert "up to date" in again.output
+
+    added = CliRunner().invoke(generate_cmd, [*args, "--if-stale"])
+    assert added.exit_code == 0 and "adding the test splits" in added.output, added.output
+    assert _digest(out) == _digest(tiny_store), "the same bytes as a full run, manifest included"
+    assert all(p.stat().st_mtime_ns == m for p, m in mtimes.items()), "training frames untouched"
+    assert {k: v for k, v in _digest(out).items() if k in kept} == kept

@@ -26,6 +26,23 @@ def _split_for(data: Path, condition: str) -> Path | None:
     return p if p.exists() else None
 
 
+def _require_test_splits(data: Path, conditions: list[str]) -> None:
+    """A store generated without its test splits (as `make demo` does) says how to add them."""
+    man = data / "manifest.json"
+    if not conditions or not man.is_file():
+        return
+    m = json.loads(man.read_text())
+    if m.get("test_splits", True) is False:
+        layout = m.get("layout", {}).get("name", "egocart")
+        mapping = "" if m.get("mapping_videos") else " --no-mapping-videos"
+        raise click.ClickException(
+            f"{data} was generated without its test splits (make demo leaves them out); add them "
+            f"(the same frames a full run writes, nothing else changes) with: egocart demo-store "
+            f"generate --out {data} --preset {m.get('preset')} --seed {m.get('seed')} --layout "
+            f"{layout}{mapping} --if-stale, or pass --conditions '' for the sessions alone"
+        )
+
+
 def evaluate_condition(loc: Any, frames: Any, dt: float) -> tuple[list[dict[str, Any]], int]:
     """Every method on every run of a split; one row dict per method."""
     from backend.domain.zones import zone_of_points
@@ -427,7 +444,9 @@ def bench_localization(
         "conditions": {},
     }
     dt = 1.0 / sample_fps
-    for cond in [c.strip() for c in conditions.split(",") if c.strip()]:
+    conds = [c.strip() for c in conditions.split(",") if c.strip()]
+    _require_test_splits(data, conds)
+    for cond in conds:
         split = _split_for(data, cond)
         if split is None:
             console.print(f"[yellow]{cond}: no test_conditions/{cond}/test_set.txt, skipped")

@@ -11,7 +11,13 @@ from pathlib import Path
 import click
 from rich.progress import BarColumn, MofNCompleteColumn, Progress, TextColumn, TimeRemainingColumn
 
-from worker.sim.generate import PRESETS, generate, generate_sessions, is_current
+from worker.sim.generate import (
+    PRESETS,
+    generate,
+    generate_sessions,
+    is_current,
+    is_current_but_tests,
+)
 from worker.sim.layouts import LAYOUT_NAMES
 
 _LAYOUT = click.option(
@@ -43,10 +49,18 @@ def demo_store() -> None:
     "(16-bit PNG, mm), without poses.",
 )
 @click.option(
+    "--test-splits/--no-test-splits",
+    default=True,
+    show_default=True,
+    help="Also write test_set/ and test_conditions/ (read only by `egocart bench "
+    "localization`; `make demo` leaves them out). With --if-stale, a store made without them "
+    "gets just them added.",
+)
+@click.option(
     "--if-stale",
     is_flag=True,
     help="Do nothing when OUT already holds this preset, seed, layout and mapping-video choice "
-    "from this generator version.",
+    "from this generator version (and its test splits, when asked for).",
 )
 def generate_cmd(
     out: Path,
@@ -55,20 +69,22 @@ def generate_cmd(
     workers: int | None,
     layout: str,
     mapping_videos: bool,
+    test_splits: bool,
     if_stale: bool,
 ) -> None:
     """Write store.json, floor plan, zone map, EgoCart splits, test conditions, session videos
     and mapping videos."""
     man_path = out / "manifest.json"
-    if (
-        if_stale
-        and man_path.is_file()
-        and is_current(json.loads(man_path.read_text()), preset, seed, layout, mapping_videos)
-    ):
+    old = json.loads(man_path.read_text()) if if_stale and man_path.is_file() else None
+    if old is not None and is_current(old, preset, seed, layout, mapping_videos, test_splits):
         click.echo(f"{out} is up to date (preset {preset}, seed {seed}, layout {layout})")
         return
-    # The manifest is written last: without it a half-written store is never taken as done.
-    man_path.unlink(missing_ok=True)
+    tests_only = old is not None and is_current_but_tests(old, preset, seed, layout, mapping_videos)
+    if tests_only:
+        click.echo(f"{out}: adding the test splits it was generated without")
+    else:
+        # The manifest is written last: without it a half-written store is never taken as done.
+        man_path.unlink(missing_ok=True)
     t0 = time.perf_counter()
     with _bar() as progress:
         try:
@@ -80,6 +96,8 @@ def generate_cmd(
                 progress=progress,
                 layout=layout,
                 mapping_videos=mapping_videos,
+                test_splits=test_splits,
+                tests_only=tests_only,
             )
         except ValueError as e:
             raise click.UsageError(str(e)) from e

@@ -266,6 +266,7 @@ def _manifest(
     spec: StoreSpec,
     lay_desc: dict[str, object],
     mapping_videos: bool,
+    test_splits: bool,
     train: tuple[list[dict[str, object]], list[FrameJob], list[dict[str, object]]],
     test: tuple[list[dict[str, object]], list[FrameJob], list[dict[str, object]]],
     metas: list[dict[str, object]],
@@ -279,6 +280,9 @@ def _manifest(
         "store_slug": spec.slug,
         "layout": lay_desc,
         "mapping_videos": mapping_videos,
+        # False: test_set/ and test_conditions/ were not written (`make demo` does not need them;
+        # `egocart demo-store generate --if-stale` adds them later, the same bytes as a full run)
+        "test_splits": test_splits,
         "resolution": [pr.width, pr.height],
         "hfov_deg": 90.0,
         "camera_height_m": spec.camera_height_m,
@@ -316,20 +320,32 @@ def generate(
     days: int = 7,
     layout: str = "egocart",
     mapping_videos: bool = True,
+    test_splits: bool = True,
+    tests_only: bool = False,
 ) -> dict[str, object]:
     """Write the demo store (store.json, images, EgoCart splits, condition splits, sessions and,
     with ``mapping_videos``, a pose-free video + depth of every training run) to ``out``.
 
     ``layout``: egocart (the EgoCart-like store), a named parametric layout, or random (a plan
-    drawn from the family with ``seed``); see `worker.sim.layouts`."""
+    drawn from the family with ``seed``); see `worker.sim.layouts`.
+
+    ``test_splits=False`` leaves out test_set/ and test_conditions/ (37 % of the demo preset's
+    frames; only the localization bench reads them). ``tests_only`` adds just those two to a
+    store generated without them: every frame is rendered from its own seeded conditions, so they
+    are the bytes a full run writes, and nothing else in ``out`` is touched."""
     pr = PRESETS[preset]
     nworkers = workers or pr.workers
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    for sub in ("train_set", "test_set", "test_conditions", "sessions", "mapping"):
+    if tests_only:
+        test_splits = True
+    tests = ("test_set", "test_conditions")
+    for sub in tests if tests_only else ("train_set", *tests, "sessions", "mapping"):
         shutil.rmtree(out / sub, ignore_errors=True)
     base_spec, lay_desc = build_store(layout, seed)
-    spec = write_store_files(base_spec, out, layout=lay_desc)
+    spec = write_store_files(base_spec, out, layout=lay_desc) if not tests_only else base_spec
+    if tests_only:
+        spec = StoreSpec.load(out / "store.json")
     tour_fn = routes.tours_for(layout, seed)
     planner = Planner(spec, clearance_m=TOUR_CLEARANCE_M, smooth_margin_m=0.3)
     sim = ShopperSim(spec, seed)
@@ -350,18 +366,23 @@ def generate(
         if mapping_videos
         else []
     )
-    total = len(train[1]) + len(test[1]) * (1 + len(CONDITION_NAMES))
+    if tests_only:
+        sessions, mapping_jobs = [], []
+    total = len(train[1]) if not tests_only else 0
+    total += len(test[1]) * (1 + len(CONDITION_NAMES)) if test_splits else 0
     total += _session_frames(pr, sessions) + sum(len(j) for _r, j in mapping_jobs)
     tick = _ticker(total, progress)
     pool = Pool(spec, pr, seed, nworkers)
     try:
-        write_split(out / "train_set", "train_set.txt", spec, train[0], train[1], pool, tick)
-        write_split(out / "test_set", "test_set.txt", spec, test[0], test[1], pool, tick)
-        for name in CONDITION_NAMES:
-            jobs = _condition_jobs(name, test[0], test[1], seed, (grid, fig_blocked))
-            write_split(
-                out / "test_conditions" / name, "test_set.txt", spec, test[0], jobs, pool, tick
-            )
+        if not tests_only:
+            write_split(out / "train_set", "train_set.txt", spec, train[0], train[1], pool, tick)
+        if test_splits:
+            write_split(out / "test_set", "test_set.txt", spec, test[0], test[1], pool, tick)
+            for name in CONDITION_NAMES:
+                jobs = _condition_jobs(name, test[0], test[1], seed, (grid, fig_blocked))
+                write_split(
+                    out / "test_conditions" / name, "test_set.txt", spec, test[0], jobs, pool, tick
+                )
         metas = [
             write_session(out / "sessions" / sid, spec, sid, start, tr, pr, pool, seed, tick)
             for sid, start, tr in sessions
@@ -372,7 +393,13 @@ def generate(
         ]
     finally:
         pool.close()
-    manifest = _manifest(pr, seed, spec, lay_desc, mapping_videos, train, test, metas, mapping)
+    if tests_only:
+        manifest = json.loads((out / "manifest.json").read_text())
+        manifest["test_splits"] = True
+    else:
+        manifest = _manifest(
+            pr, seed, spec, lay_desc, mapping_videos, test_splits, train, test, metas, mapping
+        )
     (out / "manifest.json").write_text(json.dumps(manifest, indent=2) + "\n")
     return manifest
 
@@ -410,9 +437,24 @@ def generate_sessions(
 
 
 def is_current(
+    manifest: dict[str, object],
+    preset: str,
+    seed: int,
+    layout: str,
+    mapping_videos: bool,
+    test_splits: bool = True,
+) -> bool:
+    """Whether a store's manifest.json says it was made with these settings by this version
+    (a store that has its test splits also serves a request without them)."""
+    return is_current_but_tests(manifest, preset, seed, layout, mapping_videos) and (
+        not test_splits or manifest.get("test_splits", True) is True
+    )
+
+
+def is_current_but_tests(
     manifest: dict[str, object], preset: str, seed: int, layout: str, mapping_videos: bool
 ) -> bool:
-    """Whether a store's manifest.json says it was made with these settings by this version."""
+    """is_current, whether or not the test splits were written."""
     lay = manifest.get("layout")
     return (
         manifest.get("preset") == preset
