@@ -25,10 +25,14 @@ class Preset:
     train_trips: int = 0
     # Shopper-like trips added to the test split (own stop spots, other than the mapping trips')
     test_trips: int = 0
+    # Also write each session as VP8 WebM (what Chromium plays: the browser upload test uses the
+    # tiny store's). Off for the larger presets: libvpx encoding in the writing process was about
+    # 28 ms a frame, most of the demo preset's session time, and nothing reads those files.
+    webm: bool = False
 
 
 PRESETS: dict[str, Preset] = {
-    "tiny": Preset("tiny", 160, 120, 2, 1, 240, 90, 1, 5.0, scope="small", workers=1),
+    "tiny": Preset("tiny", 160, 120, 2, 1, 240, 90, 1, 5.0, scope="small", workers=1, webm=True),
     "demo": Preset("demo", 320, 240, 4, 2, 3000, 1000, 5, 10.0, train_trips=6, test_trips=2),
     "egocart": Preset("egocart", 320, 240, 6, 3, 13360, 6171, 6, 10.0),  # the thesis' counts
     # the whole store at the localizer's input size, for comparing layouts quickly

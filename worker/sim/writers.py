@@ -174,16 +174,22 @@ def write_session(
     ]
     size = (preset.width, preset.height)
     mp4 = cv2.VideoWriter(str(out / "video.mp4"), cv2.VideoWriter.fourcc(*"mp4v"), fps, size)
-    webm = cv2.VideoWriter(str(out / "video.webm"), cv2.VideoWriter.fourcc(*"VP80"), fps, size)
+    webm = (
+        cv2.VideoWriter(str(out / "video.webm"), cv2.VideoWriter.fourcc(*"VP80"), fps, size)
+        if preset.webm
+        else None
+    )
     for chunk in pool.map(render_rgb, chunks(jobs)):
         for rgb in chunk:
             bgr = np.ascontiguousarray(rgb[..., ::-1])
             mp4.write(bgr)
-            webm.write(bgr)
+            if webm is not None:
+                webm.write(bgr)
         tick(len(chunk))
     mp4.release()
-    webm.release()
-    patch_webm_uid(out / "video.webm", f"{sid}-{seed}")
+    if webm is not None:
+        webm.release()
+        patch_webm_uid(out / "video.webm", f"{sid}-{seed}")
     table = points_table(spec, sid, start, smp, "ground_truth")
     write_parquet_atomic(table, out / "trajectory.parquet")
     pacsv.write_csv(table, out / "trajectory.csv")

@@ -18,10 +18,12 @@ def augment(img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         gy = np.linspace(-1, 1, h)[:, None, None] * rng.uniform(-0.35, 0.35)
         out *= 1.0 + gx + gy
     out = np.clip(out, 0, 255)
-    out = 255.0 * (out / 255.0) ** rng.uniform(0.7, 1.4)
+    out /= 255.0  # gamma, in place (the same float32 values as 255 * (out / 255) ** g)
+    np.power(out, np.float32(rng.uniform(0.7, 1.4)), out=out)
+    out *= 255.0
     if rng.random() < 0.3:
         # Desaturate part-way.
-        grey = out.mean(axis=2, keepdims=True)
+        grey = out.mean(axis=2, keepdims=True, dtype=np.float32)
         a = rng.uniform(0.3, 1.0)
         out = a * out + (1 - a) * grey
     res = np.clip(out, 0, 255).astype(np.uint8)
@@ -43,6 +45,8 @@ def augment(img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         k = int(rng.choice([3, 5]))
         res = cv2.GaussianBlur(res, (k, k), 0)
     if rng.random() < 0.5:
+        # in place on the float64 noise: the same values as clip(res + noise), fewer passes
         noise = rng.normal(0, rng.uniform(2, 10), res.shape)
-        res = np.clip(res.astype(np.float32) + noise, 0, 255).astype(np.uint8)
+        noise += res
+        res = np.clip(noise, 0, 255, out=noise).astype(np.uint8)
     return res
