@@ -1,27 +1,34 @@
 # The only commands a newcomer needs: `make demo` and `make test` (CI runs the same).
 SHELL := /bin/bash
 PY := .venv/bin/python
+# The product's own dependencies (what `make demo` needs), then the development tools on top.
+RUNTIME_STAMP := .venv/.runtime-stamp
 STAMP := .venv/.installed-stamp
 FRONT_SRC := $(shell find frontend/src frontend/index.html frontend/package.json frontend/vite.config.* frontend/tsconfig*.json -type f 2>/dev/null)
 BACKEND_SRC := $(shell find backend -name '*.py' 2>/dev/null)
 PY_PATHS := backend worker tests migrations
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 
-.PHONY: demo test lint typecheck pytest frontend venv chromium serve worker clean
+.PHONY: demo test lint typecheck pytest frontend venv runtime chromium serve worker clean
 
 ## demo: install, build, prepare the demo store (cached) and serve it
-demo: venv frontend
+demo: runtime frontend
 	$(PY) -m backend.cli demo
 
 ## test: lint, type-check and run every test (unit, API, workers, PostgreSQL, browser)
 test: venv frontend chromium lint typecheck pytest
 
-venv: $(STAMP)
-$(STAMP): pyproject.toml
+runtime: $(RUNTIME_STAMP)
+$(RUNTIME_STAMP): pyproject.toml
 	test -x $(PY) || python3 -m venv .venv
 	$(PY) -m pip install -q --upgrade pip
 	# torch first, pinned to the CPU build on this disk; nothing later may replace it.
 	$(PY) -m pip install -q torch==2.13.0
+	$(PY) -m pip install -q -e .
+	touch $@
+
+venv: $(STAMP)
+$(STAMP): $(RUNTIME_STAMP) pyproject.toml
 	$(PY) -m pip install -q -e ".[dev]"
 	touch $@
 
@@ -29,7 +36,7 @@ frontend: frontend/dist/index.html
 frontend/node_modules/.stamp: frontend/package-lock.json
 	cd frontend && npm ci --no-audit --no-fund --loglevel=error
 	touch $@
-frontend/dist/index.html: $(STAMP) frontend/node_modules/.stamp $(FRONT_SRC) $(BACKEND_SRC)
+frontend/dist/index.html: $(RUNTIME_STAMP) frontend/node_modules/.stamp $(FRONT_SRC) $(BACKEND_SRC)
 	$(PY) -m backend.openapi frontend/openapi.json
 	cd frontend && npm run build
 	touch $@
@@ -49,10 +56,10 @@ typecheck: venv
 pytest: venv
 	.venv/bin/pytest
 
-serve: venv frontend
+serve: runtime frontend
 	$(PY) -m backend.cli serve
 
-worker: venv
+worker: runtime
 	$(PY) -m backend.cli worker
 
 clean:
