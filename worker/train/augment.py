@@ -26,7 +26,7 @@ def augment(img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
         grey = out.mean(axis=2, keepdims=True, dtype=np.float32)
         a = rng.uniform(0.3, 1.0)
         out = a * out + (1 - a) * grey
-    res = np.clip(out, 0, 255).astype(np.uint8)
+    res: np.ndarray = np.clip(out, 0, 255).astype(np.uint8)
     # Small crop (<= 8% per side) resized back: the view shifts by well under the pose error.
     if rng.random() < 0.6:
         cx = int(rng.uniform(0, 0.08) * w)
