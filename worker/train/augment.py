@@ -6,13 +6,8 @@ import cv2
 import numpy as np
 
 
-def augment(img: np.ndarray, rng: np.random.Generator, pixel_scale: float = 1.0) -> np.ndarray:
-    """Colour, lighting, blur, noise, a small crop and occluding blobs; BGR uint8 in and out.
-
-    ``pixel_scale``: the image's size relative to the frames the strengths were set for (320 px
-    wide). Training augments frames already shrunk to the model input (0.5: 4x fewer pixels), so
-    blur widths and the noise sigma scale with it: what the backbone sees has the same strengths
-    as augmenting at full size and shrinking after (area averaging halves the noise)."""
+def augment(img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    """Colour, lighting, blur, noise, a small crop and occluding blobs; BGR uint8 in and out."""
     h, w = img.shape[:2]
     out = img.astype(np.float32)
     # Lighting: global gain and offset, per-channel tint, gamma, and a smooth gradient (lamps).
@@ -48,14 +43,10 @@ def augment(img: np.ndarray, rng: np.random.Generator, pixel_scale: float = 1.0)
             cv2.rectangle(res, (x0, y0), (x0 + bw, y0 + bh), colour, -1)
     if rng.random() < 0.4:
         k = int(rng.choice([3, 5]))
-        if pixel_scale == 1.0:
-            res = cv2.GaussianBlur(res, (k, k), 0)
-        else:  # OpenCV's sigma for a k-tap kernel, at this image's scale
-            sigma = (0.3 * ((k - 1) * 0.5 - 1) + 0.8) * pixel_scale
-            res = cv2.GaussianBlur(res, (0, 0), sigma)
+        res = cv2.GaussianBlur(res, (k, k), 0)
     if rng.random() < 0.5:
         # in place on the float64 noise: the same values as clip(res + noise), fewer passes
-        noise = rng.normal(0, rng.uniform(2, 10) * pixel_scale, res.shape)
+        noise = rng.normal(0, rng.uniform(2, 10), res.shape)
         noise += res
         res = np.clip(noise, 0, 255, out=noise).astype(np.uint8)
     return res

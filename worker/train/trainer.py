@@ -11,7 +11,6 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import cv2
 import numpy as np
 import torch
 import torch.nn.functional as F
@@ -67,7 +66,7 @@ def _cache_path(cfg: TrainConfig, frames: FrameSet) -> Path | None:
         st = p.stat()
         h.update(f"{p}|{st.st_size}|{st.st_mtime_ns}".encode())
     h.update(frames.xy.tobytes())
-    h.update(f"{cfg.input_hw}|{cfg.augment_copies}|{cfg.seed}|{FEATURE_DIM}|v2".encode())
+    h.update(f"{cfg.input_hw}|{cfg.augment_copies}|{cfg.seed}|{FEATURE_DIM}|v1".encode())
     return Path(cfg.cache_dir) / f"features-{h.hexdigest()[:20]}.npz"
 
 
@@ -113,16 +112,6 @@ def validation_split(frames: FrameSet, block: int, every: int) -> tuple[np.ndarr
     return np.nonzero(~val)[0], np.nonzero(val)[0]
 
 
-AUGMENT_WIDTH = 320  # the frame width the augmentation strengths were set for
-
-
-def _shrink(img: np.ndarray, input_hw: tuple[int, int]) -> np.ndarray:
-    h, w = input_hw
-    if img.shape[0] == h and img.shape[1] == w:
-        return img
-    return cv2.resize(img, (w, h), interpolation=cv2.INTER_AREA)
-
-
 def extract_features(
     extractor: FeatureExtractor,
     frames: FrameSet,
@@ -137,17 +126,12 @@ def extract_features(
     clean = np.empty((n, FEATURE_DIM), np.float16)
     aug = np.empty((n * copies, FEATURE_DIM), np.float16)
 
-    h, w = input_hw
-
     def load(s: int) -> tuple[int, torch.Tensor]:
-        # Shrunk to the model input first (as preprocess would), then augmented at that size:
-        # augmenting the full frames was most of the feature stage's CPU time besides the backbone.
-        imgs = [_shrink(frames.image(i), input_hw) for i in range(s, min(n, s + batch_size))]
+        imgs = [frames.image(i) for i in range(s, min(n, s + batch_size))]
         batch = list(imgs)
         for img in imgs:
-            scale = img.shape[1] / AUGMENT_WIDTH
-            batch += [augment(img, rng, pixel_scale=scale) for _ in range(copies)]
-        return len(imgs), preprocess(batch, (h, w))
+            batch += [augment(img, rng) for _ in range(copies)]
+        return len(imgs), preprocess(batch, input_hw)
 
     # The next batch is read, augmented and preprocessed on a thread (JPEG decoding and most of
     # numpy/OpenCV release the GIL) while the backbone runs on this one. Batches are prepared in
