@@ -26,10 +26,11 @@ def _split_for(data: Path, condition: str) -> Path | None:
     return p if p.exists() else None
 
 
-def _require_test_splits(data: Path, conditions: list[str]) -> None:
-    """A store generated without its test splits (as `make demo` does) says how to add them."""
+def _require_test_splits(data: Path, conditions: list[str], ood: bool) -> None:
+    """A store generated without its test splits (as `make demo` does) says how to add them,
+    before any work: the condition rows and the out-of-store rows (own test runs) need them."""
     man = data / "manifest.json"
-    if not conditions or not man.is_file():
+    if not (conditions or ood) or not man.is_file():
         return
     m = json.loads(man.read_text())
     if m.get("test_splits", True) is False:
@@ -39,7 +40,7 @@ def _require_test_splits(data: Path, conditions: list[str]) -> None:
             f"{data} was generated without its test splits (make demo leaves them out); add them "
             f"(the same frames a full run writes, nothing else changes) with: egocart demo-store "
             f"generate --out {data} --preset {m.get('preset')} --seed {m.get('seed')} --layout "
-            f"{layout}{mapping} --if-stale, or pass --conditions '' for the sessions alone"
+            f"{layout}{mapping} --if-stale, or pass --conditions '' --no-ood for the sessions alone"
         )
 
 
@@ -445,7 +446,7 @@ def bench_localization(
     }
     dt = 1.0 / sample_fps
     conds = [c.strip() for c in conditions.split(",") if c.strip()]
-    _require_test_splits(data, conds)
+    _require_test_splits(data, conds, ood)
     for cond in conds:
         split = _split_for(data, cond)
         if split is None:
