@@ -111,6 +111,7 @@ def localize_video_timed(
         raise LocalizationError(str(exc)) from exc
     if batch:
         flush()
+    progress(80.0, "infer")  # also for a video shorter than one batch
     if not index:
         raise LocalizationError(f"video {video_path} has no decodable frames")
     times["decode"] = time.perf_counter() - t_loop - times["frames"] - times["infer"]
