@@ -126,3 +126,45 @@ def test_checks_cut_a_sub_model_at_a_scale_jump_and_a_heading_flip() -> None:
     assert len(pieces) == 3, (spans, dropped)
     assert all(abs(p.scale - (2.0 if p.frames[0] < 90 else 2.6)) < 0.05 for p in pieces)
     assert spans[1][1] < 45 * 3 <= spans[2][0]
+
+
+def _run_pieces(smp: dict, rend: Renderer, cuts: list[tuple[int, int]], turns: list[float]):  # type: ignore[no-untyped-def]
+    """Pieces of one run from one drive: samples [a, b) per cut, each in its own turned frame,
+    with the depth the camera saw at each keyframe (frames at 10 fps, samples 0.4 s apart)."""
+    xy = np.c_[smp["x"], smp["y"]]
+    uv = np.c_[smp["u"], smp["v"]]
+    frames = np.round(smp["t"] * 10).astype(np.int64) if "t" in smp else np.arange(len(xy)) * 4
+    depth = {
+        int(f): rend.render(x, y, u, v)[1] for f, (x, y), (u, v) in zip(frames, xy, uv, strict=True)
+    }
+    pieces, truths = [], []
+    for (a, b), th in zip(cuts, turns, strict=True):
+        c, s = np.cos(th), np.sin(th)
+        R = np.array([[c, -s], [s, c]])
+        pieces.append(Piece("run", frames[a:b], (xy[a:b] - xy[a]) @ R.T, uv[a:b] @ R.T, 1.0))
+        truths.append(xy[a:b])
+    return pieces, truths, depth.get
+
+
+def test_a_piece_after_a_long_break_is_placed_right_or_left_for_the_admin(world) -> None:  # type: ignore[no-untyped-def]
+    """A run from the entrance, SfM broken twice: for 1.6 s (the next piece is chained on where the
+    cart was, facing about the same way) and for 8.4 s (the cart rolled on round a corner). A piece
+    that is placed must be placed right: on the 160x120 store a chained search capped at 3 m from
+    the last piece put a piece 8.5 m off; the search now reaches as far as a cart can roll."""
+    from worker.mapping.pipeline import place_run
+
+    spec, planner, grids, rend = world
+    smp = _drive(planner, spec.entrance, np.pi / 2, [[(1.45, 10.0)], [(4.05, 10.0), (4.05, 4.0)]])
+    n = len(smp["x"])
+    cuts = [(0, 14), (17, 27), (47, n)]  # 1.6 s and 8.4 s without a reconstruction
+    pieces, truths, depth_of = _run_pieces(smp, rend, cuts, [0.3, -1.2, 2.5])
+    res = place_run(spec, grids, pieces, depth_of, 10.0, CAM)
+    errs = []
+    for p, (pl, ok), truth in zip(pieces, res, truths, strict=True):
+        assert pl is not None
+        placed, _ = pl.apply(p.xy, p.uv)
+        errs.append((ok, float(np.linalg.norm(placed - truth, axis=1).mean()), pl.method))
+    assert errs[0][0] and errs[0][1] < 0.15, errs  # from the entrance
+    assert errs[1][0] and errs[1][1] < 0.15 and errs[1][2] == "chain", errs
+    for ok, err, _m in errs:
+        assert not (ok and err > 0.5), errs  # placed means placed right

@@ -181,6 +181,28 @@ def test_mapping_videos_have_depth_and_no_poses(lshape_store: Path) -> None:
         assert np.median(diffs) < 20
 
 
+def test_the_hidden_truth_of_mapping_frames_is_the_generators_own(lshape_store: Path) -> None:
+    """The onboarding bench scores labels against poses planned again from the manifest: they must
+    be where the generator drove, at every mapping video frame (checked at the training frames,
+    which the generator sampled from the same tracks)."""
+    from worker.sim.truth import mapping_truth
+
+    truth = mapping_truth(lshape_store)
+    man = json.loads((lshape_store / "manifest.json").read_text())
+    train = _frames(lshape_store / "train_set" / "frames.parquet")
+    assert set(truth) == {m["run_id"] for m in man["mapping"]}
+    for m in man["mapping"]:
+        g = truth[m["run_id"]]
+        assert len(g["x"]) == m["frames"]
+        assert np.allclose(g["t"][:3], [0.0, 0.1, 0.2])
+        sel = train["run_id"] == m["run_id"]
+        t = train["t"][sel]
+        # the mapping frames lie 0.1 s apart on the same track: interpolate to the training times
+        x = np.interp(t, g["t"], g["x"])
+        y = np.interp(t, g["t"], g["y"])
+        assert np.max(np.hypot(x - train["x"][sel], y - train["y"][sel])) < 0.1
+
+
 @pytest.mark.parametrize("which", ["egocart", "lshape"])
 def test_test_runs_do_not_retrace_training_passes(
     which: str, tiny_store: Path, lshape_store: Path

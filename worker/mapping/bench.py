@@ -1,5 +1,13 @@
-"""`egocart bench onboarding`: map rendered trips of the demo store from video + depth alone,
-then score the labels against the hidden ground truth.
+"""`egocart bench onboarding`: map mapping videos from video + depth alone, then score the labels
+against the hidden ground truth; with ``--data STORE --train``, also train a model on those labels
+and compare it with the exact-pose model on the store's held-out shopper sessions.
+
+Two sources of mapping videos:
+
+* ``--trip NAME``: short trips of the demo store rendered by the bench itself (the original probe);
+* ``--data STORE``: a store made by `egocart demo-store generate` (any layout): every
+  ``mapping/<run>.mp4`` with its depth, the whole store. The ground truth of those frames is planned
+  again from the store's manifest (`worker.sim.truth`), never read by the mapping itself.
 
 The stand-in for the admin: a piece the search does not place gets, for at most 3 of its
 keyframes (far apart), the ground-truth position plus 0.2 m of random error, as clicks.
@@ -11,6 +19,7 @@ import json
 import os
 import tempfile
 import time
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -23,6 +32,7 @@ TRIPS: dict[str, list[list[tuple[float, float]]]] = {
     # entrance -> front walkway -> up aisle 1 -> cross aisle -> down aisle 2 (look-alike aisles)
     "aisles": [[(1.45, 4.5), (11.2, 4.5)], [(11.2, 12.9)], [(13.9, 12.9)], [(13.9, 5.0)]],
 }
+WRONG_PLACE_M = 1.0  # a placed piece whose median error exceeds this is in the wrong place
 
 
 def _stats(e: np.ndarray) -> dict[str, float]:
@@ -36,81 +46,303 @@ def _stats(e: np.ndarray) -> dict[str, float]:
     }
 
 
+def _map_one(args: tuple[Any, Path, Path]) -> dict[str, Any]:
+    """One run in its own process with one thread: what one worker slot's `map` job does."""
+    from worker.mapping.pipeline import map_runs
+
+    spec, video, work = args
+    return map_runs(spec, [video], work / video.stem, threads=1)
+
+
+def map_parallel(spec: Any, videos: list[Path], work: Path, workers: int) -> dict[str, Any]:
+    """Map each video as its own job, ``workers`` at a time (longest first), merged in order."""
+    order = sorted(videos, key=lambda v: -v.stat().st_size)
+    if workers <= 1:
+        docs = {v: _map_one((spec, v, work)) for v in order}
+    else:
+        with ProcessPoolExecutor(max_workers=workers) as ex:
+            docs = dict(zip(order, ex.map(_map_one, [(spec, v, work) for v in order]), strict=True))
+    merged: dict[str, Any] = {"version": 1, "store_id": spec.slug, "runs": [], "pieces": []}
+    merged["unplaced_spans"] = []
+    for v in videos:
+        d = docs[v]
+        merged.setdefault("camera", d.get("camera"))
+        for k in ("runs", "pieces", "unplaced_spans"):
+            merged[k] += d[k]
+    return merged
+
+
+def click_stand_in(
+    doc: dict[str, Any], truth: dict[str, dict[str, np.ndarray]], spec: Any, seed: int
+) -> int:
+    """Give every piece the search left unplaced <= 3 noisy ground-truth clicks; returns clicks."""
+    from worker.mapping.doc import set_points
+
+    rng = np.random.default_rng(seed)
+    clicks = 0
+    for p in doc["pieces"]:
+        if p["status"] == "placed":
+            continue
+        g = truth[p["run_id"]]
+        fr = np.asarray(p["frames"])
+        pick = fr[np.linspace(0, len(fr) - 1, min(3, len(fr))).astype(int)]
+        pairs = [
+            (int(f), float(g["x"][f] + rng.normal(0, 0.2)), float(g["y"][f] + rng.normal(0, 0.2)))
+            for f in pick
+        ]
+        set_points(doc, p["id"], pairs, spec)
+        clicks += len(pairs)
+    return clicks
+
+
+def score_labels(doc: dict[str, Any], truth: dict[str, dict[str, np.ndarray]]) -> dict[str, Any]:
+    """Label error of every labelled video frame against the ground truth, per run and overall;
+    pieces placed more than ``WRONG_PLACE_M`` off (median) are listed as misplaced."""
+    from worker.mapping.doc import piece_from_doc
+    from worker.mapping.labels import frame_poses
+
+    out: dict[str, Any] = {"trips": {}}
+    all_e, all_h, n_lab, n_all = [], [], 0, 0
+    for r in doc["runs"]:
+        g = truth[r["run_id"]]
+        fp = frame_poses(doc, r["run_id"])
+        n = min(len(fp["valid"]), len(g["x"]))
+        ok = fp["valid"][:n]
+        e = np.hypot(fp["x"][:n][ok] - g["x"][:n][ok], fp["y"][:n][ok] - g["y"][:n][ok])
+        a = (fp["u"][:n][ok] + 1j * fp["v"][:n][ok]) / (g["u"][:n][ok] + 1j * g["v"][:n][ok])
+        h = np.degrees(np.abs(np.angle(a)))
+        all_e.append(e)
+        all_h.append(h)
+        n_lab += int(ok.sum())
+        n_all += n
+        out["trips"][r["run_id"]] = {
+            "frames": n,
+            "keyframes": r["keyframes"],
+            "labelled_frac": round(float(ok.mean()), 3) if n else 0.0,
+            "pos_err_m": _stats(e),
+            "heading_err_deg": _stats(h),
+        }
+    misplaced = []
+    for d in doc["pieces"]:
+        if d.get("placement") is None:
+            continue
+        p = piece_from_doc(d)
+        R, t = np.asarray(d["placement"]["R"]), np.asarray(d["placement"]["t"])
+        W = p.xy @ R.T + t
+        g = truth[d["run_id"]]
+        f = np.minimum(p.frames, len(g["x"]) - 1)
+        med = float(np.median(np.hypot(W[:, 0] - g["x"][f], W[:, 1] - g["y"][f])))
+        if med > WRONG_PLACE_M:
+            misplaced.append(
+                {"piece": d["id"], "span_s": d["span_s"], "median_err_m": round(med, 2),
+                 "method": d["placement"].get("method")}
+            )  # fmt: skip
+    e = np.concatenate(all_e) if all_e else np.zeros(0)
+    h = np.concatenate(all_h) if all_h else np.zeros(0)
+    out.update(
+        {
+            "labelled_frac": round(n_lab / max(1, n_all), 3),
+            "frames": n_all,
+            "pos_err_m": _stats(e),
+            "heading_err_deg": _stats(h),
+            "misplaced_pieces": misplaced,
+        }
+    )
+    return out
+
+
+def labels_png(
+    store_dir: Path,
+    doc: dict[str, Any],
+    truth: dict[str, dict[str, np.ndarray]],
+    auto_ids: set[str],
+    misplaced_ids: set[str],
+    out: Path,
+    scale: float = 1.5,
+) -> None:
+    """The store's floor plan with the true paths (grey) and every placed piece's keyframes:
+    green placed by the search, blue placed from clicks, red placed more than a metre off."""
+    from PIL import Image, ImageDraw
+
+    from backend.domain.spec import StoreSpec
+
+    spec = StoreSpec.load(store_dir / "store.json")
+    if spec.floorplan is None:
+        raise click.ClickException(f"{store_dir / 'store.json'} has no floor plan to draw on")
+    plan = Image.open(store_dir / spec.floorplan.file).convert("RGB")
+    plan = plan.resize((round(plan.width * scale), round(plan.height * scale)))
+    (a, b, c), (d, e, f) = spec.floorplan.pixel_to_metre
+    inv = np.linalg.inv(np.array([[a, b, c], [d, e, f], [0.0, 0.0, 1.0]]))
+
+    def px(x: np.ndarray, y: np.ndarray) -> list[tuple[float, float]]:
+        q = inv @ np.vstack([x, y, np.ones_like(x)])
+        return list(zip((q[0] + 0.5) * scale, (q[1] + 0.5) * scale, strict=True))
+
+    img = Image.blend(plan, Image.new("RGB", plan.size, "white"), 0.35)
+    dr = ImageDraw.Draw(img)
+    for r in doc["runs"]:
+        g = truth[r["run_id"]]
+        dr.line(px(g["x"], g["y"]), fill=(150, 150, 150), width=1)
+    for p in doc["pieces"]:
+        if p.get("placement") is None:
+            continue
+        R, t = np.asarray(p["placement"]["R"]), np.asarray(p["placement"]["t"])
+        W = np.asarray(p["xy"]) @ R.T + t
+        col = (
+            (220, 30, 30)
+            if p["id"] in misplaced_ids
+            else (20, 160, 60)
+            if p["id"] in auto_ids
+            else (40, 90, 220)
+        )
+        pts = px(W[:, 0], W[:, 1])
+        dr.line(pts, fill=col, width=3)
+    dr.rectangle((4, 4, 330, 50), fill="white")
+    dr.text((10, 8), "grey: true path   green: placed by the search", fill=(0, 0, 0))
+    dr.text((10, 22), "blue: placed from the admin's clicks", fill=(40, 90, 220))
+    dr.text((10, 36), "red: placed more than 1 m off", fill=(220, 30, 30))
+    out.parent.mkdir(parents=True, exist_ok=True)
+    img.save(out)
+
+
+def _train(
+    spec: Any, split_root: Path, out: Path, epochs: int, cache: Path, runs: list[str] | None = None
+) -> dict[str, Any]:
+    """Train on ``split_root``'s train_set (only the frames of ``runs``, when given)."""
+    from worker.localize.dataset import find_split, load_egocart_split
+    from worker.train.trainer import TrainConfig, train_store_model
+
+    split = find_split(split_root, "train_set")
+    frames = load_egocart_split(split, len(spec.zones))
+    if runs is not None:
+        import pyarrow.parquet as pq
+
+        tab = pq.read_table(split.parent / "frames.parquet", columns=["line", "run_id"])
+        tab = tab.to_pandas().sort_values("line")
+        keep = np.isin(tab["run_id"].astype(str).to_numpy(), runs)
+        frames = frames.subset(np.nonzero(keep)[0])
+    cfg = TrainConfig(epochs=epochs, cache_dir=cache)
+    t0 = time.perf_counter()
+    metrics = train_store_model(spec, frames, out, cfg)
+    return {
+        "frames": len(frames),
+        "train_s": round(time.perf_counter() - t0, 1),
+        "val": metrics.get("val"),
+    }
+
+
+def _sessions_summary(res: dict[str, Any]) -> dict[str, Any]:
+    rows = res.get("sessions", [])
+    d = [s["dwell_error_pct"] for s in rows]
+    return {
+        "dwell_error_pct": [round(x, 2) for x in d],
+        "dwell_error_pct_mean": round(float(np.mean(d)), 2) if d else None,
+        "dwell_error_pct_worst": round(float(np.max(d)), 2) if d else None,
+        "zone_acc_pct": [round(s["zone_acc_pct"], 1) for s in rows],
+        "pos_mean_m": [round(s["pos_mean_m"], 2) for s in rows],
+        "verdicts": [s["verdict"] for s in rows],
+    }
+
+
 @click.command("onboarding")
 @click.option(
-    "--trip", "trips", multiple=True, type=click.Choice(sorted(TRIPS)), default=("produce",)
-)
+    "--trip", "trips", multiple=True, type=click.Choice(sorted(TRIPS)),
+    help="Render this short demo-store trip and map it (default: produce, when no --data).",
+)  # fmt: skip
+@click.option(
+    "--data", type=click.Path(path_type=Path, file_okay=False, exists=True),
+    help="A generated store: map all of its mapping/<run>.mp4 videos (the whole store).",
+)  # fmt: skip
+@click.option("--runs", default="", help="With --data: only these run ids (comma-separated).")
+@click.option(
+    "--workers", default=2, show_default=True,
+    help="With --data: runs mapped at once, one thread each (as that many worker slots would).",
+)  # fmt: skip
+@click.option(
+    "--train/--no-train", default=False, show_default=True,
+    help="With --data: train a model on the labels and one on the exact poses (train_set/), and "
+    "compare dwell error on the store's held-out shopper sessions.",
+)  # fmt: skip
+@click.option(
+    "--baseline-model", type=click.Path(path_type=Path, file_okay=False, exists=True),
+    help="With --train: the exact-pose model to compare with, instead of training one.",
+)  # fmt: skip
+@click.option("--sessions", "n_sessions", default=5, show_default=True)
+@click.option("--epochs", default=30, show_default=True)
+@click.option(
+    "--label-fps", default=3.0, show_default=True,
+    help="With --train: labelled frames per second of mapping video (the accept job's 3 fps).",
+)  # fmt: skip
 @click.option("--json", "json_out", type=click.Path(path_type=Path, dir_okay=False))
+@click.option(
+    "--png", type=click.Path(path_type=Path, dir_okay=False),
+    help="With --data: draw the placed labels over the floor plan here.",
+)  # fmt: skip
 @click.option("--seed", default=0, show_default=True)
 @click.option("--keep", type=click.Path(path_type=Path, file_okay=False), help="Keep files here.")
 def bench_onboarding(
-    trips: tuple[str, ...], json_out: Path | None, seed: int, keep: Path | None
+    trips: tuple[str, ...],
+    data: Path | None,
+    runs: str,
+    workers: int,
+    train: bool,
+    baseline_model: Path | None,
+    n_sessions: int,
+    epochs: int,
+    label_fps: float,
+    json_out: Path | None,
+    png: Path | None,
+    seed: int,
+    keep: Path | None,
 ) -> None:
-    """Label error of `egocart map` against hidden ground truth; frames placed; clicks used."""
-    from worker.mapping.doc import set_points
-    from worker.mapping.labels import frame_poses
-    from worker.mapping.pipeline import map_runs
-    from worker.mapping.synth import render_mapping_run
-    from worker.sim.paths import Planner
-    from worker.sim.store import build_demo_store
+    """Label error of `egocart map` against hidden ground truth; frames placed; clicks used;
+    with --data --train, dwell error of the onboarded model against the exact-pose one."""
+    from backend.domain.spec import StoreSpec
 
-    spec = build_demo_store()
-    planner = Planner(spec)
-    rng = np.random.default_rng(seed)
+    if data is None and train:
+        raise click.UsageError("--train needs --data (a store with held-out sessions)")
+    if data is not None and trips:
+        raise click.UsageError("give --trip or --data, not both")
+    out: dict[str, Any] = {"machine_load_start": round(os.getloadavg()[0], 2)}
     with tempfile.TemporaryDirectory(prefix="egocart-bench-onb-") as tmp:
         root = keep or Path(tmp)
-        vids = []
+        root.mkdir(parents=True, exist_ok=True)
         t0 = time.perf_counter()
-        for name in trips:
-            vids.append(
+        if data is None:
+            from worker.mapping.synth import render_mapping_run
+            from worker.sim.paths import Planner
+            from worker.sim.store import build_demo_store
+
+            spec = build_demo_store()
+            planner = Planner(spec)
+            vids = [
                 render_mapping_run(
                     spec, root / "mapping", root / "hidden", name, TRIPS[name], planner=planner
                 )
-            )
-        t_render = time.perf_counter() - t0
-        t0 = time.perf_counter()
-        doc = map_runs(spec, vids, root / "work", threads=1)
-        t_map = time.perf_counter() - t0
-        auto = sum(p["status"] == "placed" for p in doc["pieces"])
-        clicks = 0
-        for p in doc["pieces"]:
-            if p["status"] == "placed":
-                continue
-            g = np.load(root / "hidden" / f"{p['run_id']}.npz")
-            fr = np.asarray(p["frames"])
-            pick = fr[np.linspace(0, len(fr) - 1, min(3, len(fr))).astype(int)]
-            pairs = [
-                (
-                    int(f),
-                    float(g["x"][f] + rng.normal(0, 0.2)),
-                    float(g["y"][f] + rng.normal(0, 0.2)),
-                )
-                for f in pick
+                for name in trips or ("produce",)
             ]
-            set_points(doc, p["id"], pairs, spec)
-            clicks += len(pairs)
-        out: dict[str, Any] = {"trips": {}, "machine_load": os.getloadavg()[0]}
-        all_e, all_h, n_lab, n_all = [], [], 0, 0
-        for r in doc["runs"]:
-            g = np.load(root / "hidden" / f"{r['run_id']}.npz")
-            fp = frame_poses(doc, r["run_id"])
-            n = min(len(fp["valid"]), len(g["x"]))
-            ok = fp["valid"][:n]
-            e = np.hypot(fp["x"][:n][ok] - g["x"][:n][ok], fp["y"][:n][ok] - g["y"][:n][ok])
-            a = (fp["u"][:n][ok] + 1j * fp["v"][:n][ok]) / (g["u"][:n][ok] + 1j * g["v"][:n][ok])
-            h = np.degrees(np.abs(np.angle(a)))
-            all_e.append(e)
-            all_h.append(h)
-            n_lab += int(ok.sum())
-            n_all += n
-            out["trips"][r["run_id"]] = {
-                "frames": n,
-                "keyframes": r["keyframes"],
-                "labelled_frac": round(float(ok.mean()), 3),
-                "pos_err_m": _stats(e),
-                "heading_err_deg": _stats(h),
-            }
-        e, h = np.concatenate(all_e), np.concatenate(all_h)
+            truth = {v.stem: dict(np.load(root / "hidden" / f"{v.stem}.npz")) for v in vids}
+            out["render_s"] = round(time.perf_counter() - t0, 1)
+            t0 = time.perf_counter()
+            doc = map_parallel(spec, vids, root / "work", 1)
+        else:
+            from worker.sim.truth import mapping_truth
+
+            spec = StoreSpec.load(data / "store.json")
+            vids = sorted((data / "mapping").glob("*.mp4"))
+            if runs:
+                want = {r.strip() for r in runs.split(",") if r.strip()}
+                vids = [v for v in vids if v.stem in want]
+            if not vids:
+                raise click.ClickException(f"no mapping videos in {data / 'mapping'}")
+            out["store"] = {"data": str(data), "slug": spec.slug, "runs": [v.stem for v in vids]}
+            doc = map_parallel(spec, vids, root / "work", workers)
+            truth = mapping_truth(data)  # after mapping: the mapping never sees it
+        t_map = time.perf_counter() - t0
+        auto_ids = {p["id"] for p in doc["pieces"] if p["status"] == "placed"}
+        auto = len(auto_ids)
+        clicks = click_stand_in(doc, truth, spec, seed)
+        out.update(score_labels(doc, truth))
         out.update(
             {
                 "pieces": len(doc["pieces"]),
@@ -118,17 +350,63 @@ def bench_onboarding(
                 "placed_with_clicks": len(doc["pieces"]) - auto,
                 "clicks": clicks,
                 "share_placed_without_clicks": round(auto / max(1, len(doc["pieces"])), 3),
-                "labelled_frac": round(n_lab / max(1, n_all), 3),
-                "pos_err_m": _stats(e),
-                "heading_err_deg": _stats(h),
-                "render_s": round(t_render, 1),
                 "map_s": round(t_map, 1),
-                "map_s_per_100_frames": round(100 * t_map / max(1, n_all), 1),
+                "map_workers": workers if data is not None else 1,
+                "map_s_per_100_frames": round(100 * t_map / max(1, out["frames"]), 1),
+                "unplaced_spans": len(doc["unplaced_spans"]),
             }
         )
         if keep:
             (root / "placement.json").write_text(json.dumps(doc))
+        if png and data is not None:
+            bad = {m["piece"] for m in out["misplaced_pieces"]}
+            labels_png(data, doc, truth, auto_ids, bad, png)
+        if train and data is not None:
+            out.update(
+                _train_and_compare(
+                    doc, spec, data, root, baseline_model, n_sessions, epochs, label_fps
+                )
+            )
+            out["map_plus_train_s"] = round(t_map + out["onboarded"]["train_s"], 1)
+        out["machine_load_end"] = round(os.getloadavg()[0], 2)
     text = json.dumps(out, indent=1)
     click.echo(text)
     if json_out:
         json_out.write_text(text + "\n")
+
+
+def _train_and_compare(
+    doc: dict[str, Any],
+    spec: Any,
+    data: Path,
+    root: Path,
+    baseline_model: Path | None,
+    n_sessions: int,
+    epochs: int,
+    label_fps: float = 3.0,
+) -> dict[str, Any]:
+    """Labels -> model; exact poses -> model (or the given one); both on the held-out sessions."""
+    from worker.localize.bench import evaluate_sessions
+    from worker.mapping.labels import write_labels
+
+    labels = root / "labels"
+    labels.mkdir(parents=True, exist_ok=True)
+    res = write_labels(doc, spec, labels, label_fps)
+    cache = root / "cache"
+    onb = _train(spec, labels, root / "model-onboarded", epochs, cache)
+    onb["labels"] = {k: v for k, v in res.items() if k != "frames_per_zone"}
+    if baseline_model is None:
+        # the same runs' exact poses: what the labels would be if SfM and placement were perfect
+        runs = [r["run_id"] for r in doc["runs"]]
+        base = _train(spec, data, root / "model-exact", epochs, cache, runs)
+        baseline_model = root / "model-exact"
+    else:
+        base = {"model": str(baseline_model)}
+    onb.update(
+        _sessions_summary(evaluate_sessions(data, root / "model-onboarded", 3.0, n_sessions))
+    )
+    base.update(_sessions_summary(evaluate_sessions(data, baseline_model, 3.0, n_sessions)))
+    ratio = None
+    if onb.get("dwell_error_pct_mean") and base.get("dwell_error_pct_mean"):
+        ratio = round(onb["dwell_error_pct_mean"] / base["dwell_error_pct_mean"], 2)
+    return {"onboarded": onb, "exact_poses": base, "dwell_ratio_onboarded_vs_exact": ratio}

@@ -6,6 +6,7 @@ into EgoCart-format labels. Nothing here reads a pose file.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Callable
 from pathlib import Path
@@ -23,6 +24,12 @@ from worker.mapping.reconstruct import _read_depth, reconstruct, segments
 
 Progress = Callable[[str, float], None]
 ENTRANCE_RADIUS_M = 0.6
+# a chained piece starts facing about where the previous one ended: SfM's first keyframes are
+# loose by a few degrees, and the cart turns at most about 90 deg/s during a break
+CHAIN_SPEED_MPS = 1.3  # walking pace and a little more
+CHAIN_MAX_RADIUS_M = 10.0  # beyond this the whole floor is searched
+CHAIN_TURN_DEG = 25.0
+CHAIN_TURN_DEG_S = 90.0
 START_WINDOW_S = 6.0  # a first piece starting this soon after the video start is near the entrance
 
 
@@ -107,29 +114,9 @@ def map_runs(
                 k = j + 1
         run_pieces.sort(key=lambda p: int(p.frames[0]))
         progress("place", base + 0.95 / n_total)
-        prev: tuple[Piece, Placement] | None = None
-        for p in run_pieces:
-            depths = [_read_depth(depth_dir, int(f)) for f in p.frames]
-            pl: Placement | None = None
-            if math.isfinite(p.scale):
-                scan = scan_points(p.xy, p.uv, depths, c)
-                start_s = p.frames[0] / fps
-                if prev is None and start_s <= START_WINDOW_S and spec.entrance is not None:
-                    # the trip starts at the entrance; the cart moved little before this piece
-                    r = min(4.0, ENTRANCE_RADIUS_M + 0.6 * start_s)
-                    pl = search(grids, p.xy, scan, spec.entrance, r, "entrance")
-                elif prev is not None:
-                    pp, ppl = prev
-                    end = ppl.apply(pp.xy[-1:], pp.uv[-1:])[0][0]
-                    gap_s = (p.frames[0] - pp.frames[-1]) / fps
-                    r = min(3.0, 0.4 + 0.6 * gap_s)
-                    pl = search(grids, p.xy, scan, (float(end[0]), float(end[1])), r, "chain")
-                else:
-                    pl = search(grids, p.xy, scan, None, 0.0, "search")
-            ok = pl is not None and accepted(pl)
-            if ok:
-                assert pl is not None
-                prev = (p, pl)
+        depth_of = functools.partial(_read_depth, depth_dir)
+        placed = place_run(spec, grids, run_pieces, depth_of, fps, c)
+        for p, (pl, ok) in zip(run_pieces, placed, strict=True):
             pid = f"{run_id}.{len([q for q in pieces_out if q['run_id'] == run_id])}"
             pieces_out.append(
                 {
@@ -159,6 +146,61 @@ def map_runs(
     }
 
 
+def place_run(
+    spec: StoreSpec,
+    grids: PlanGrids,
+    pieces: list[Piece],
+    depth_of: Callable[[int], np.ndarray | None],
+    fps: float,
+    cam: Intrinsics,
+) -> list[tuple[Placement | None, bool]]:
+    """Place a run's pieces (in time order) on the plan: (best pose found, accepted) per piece.
+
+    The first piece of a run that starts soon after the video start is searched near the entrance;
+    a later one near where the last accepted piece was at its start (as far as a cart rolls in the
+    gap, facing about the same way); one with neither, over the whole free floor."""
+    out: list[tuple[Placement | None, bool]] = []
+    prev: tuple[Piece, Placement] | None = None
+    for p in pieces:
+        depths = [depth_of(int(f)) for f in p.frames]
+        pl: Placement | None = None
+        if math.isfinite(p.scale):
+            scan = scan_points(p.xy, p.uv, depths, cam)
+            start_s = p.frames[0] / fps
+            if prev is None and start_s <= START_WINDOW_S and spec.entrance is not None:
+                # the trip starts at the entrance; the cart moved little before this piece
+                r = min(4.0, ENTRANCE_RADIUS_M + 0.6 * start_s)
+                pl = search(grids, p.xy, scan, spec.entrance, r, "entrance")
+            elif prev is not None:
+                pp, ppl = prev
+                # where the previous piece was at this piece's start: its last keyframe, or,
+                # where the two overlap (sub-models of one segment can share keyframes), its
+                # keyframe at this piece's first frame
+                k = min(int(np.searchsorted(pp.frames, p.frames[0])), len(pp.frames) - 1)
+                end = ppl.apply(pp.xy[k : k + 1], pp.uv[k : k + 1])[0][0]
+                gap_s = max(0.0, (p.frames[0] - pp.frames[k]) / fps)
+                # as far as a cart can roll in the gap: a tighter cap put the piece where it
+                # could not be, and a look-alike spot inside the cap passed the checks
+                r = 0.4 + CHAIN_SPEED_MPS * gap_s
+                h_end = ppl.apply(pp.xy[k : k + 1], pp.uv[k : k + 1])[1][0]
+                tol = min(np.pi, math.radians(CHAIN_TURN_DEG + CHAIN_TURN_DEG_S * gap_s))
+                if r <= CHAIN_MAX_RADIUS_M:
+                    pl = search(
+                        grids, p.xy, scan, (float(end[0]), float(end[1])), r, "chain",
+                        heading=(math.atan2(h_end[1], h_end[0]), tol), uv0=p.uv[0],
+                    )  # fmt: skip
+                else:
+                    pl = search(grids, p.xy, scan, None, 0.0, "search")
+            else:
+                pl = search(grids, p.xy, scan, None, 0.0, "search")
+        ok = pl is not None and accepted(pl)
+        if ok:
+            assert pl is not None
+            prev = (p, pl)
+        out.append((pl, ok))
+    return out
+
+
 def _span(run_id: str, a: int, b: int, fps: float, why: str) -> dict[str, Any]:
     return {
         "run_id": run_id,
@@ -169,4 +211,4 @@ def _span(run_id: str, a: int, b: int, fps: float, why: str) -> dict[str, Any]:
     }
 
 
-__all__ = ["depth_dir_for", "load_doc", "map_runs", "piece_from_doc", "set_points"]
+__all__ = ["depth_dir_for", "load_doc", "map_runs", "piece_from_doc", "place_run", "set_points"]

@@ -117,8 +117,14 @@ def search(
     anchor: tuple[float, float] | None,
     radius: float,
     method: str,
+    heading: tuple[float, float] | None = None,
+    uv0: np.ndarray | None = None,
 ) -> Placement:
-    """Best rigid pose of a piece: its first keyframe within ``radius`` of ``anchor`` (or anywhere)."""
+    """Best rigid pose of a piece: its first keyframe within ``radius`` of ``anchor`` (or anywhere).
+
+    ``heading`` = (angle, tolerance) in radians, with ``uv0`` the piece's first heading in its own
+    frame: only turns that put that heading within the tolerance of the angle are tried (a cart
+    cannot turn far in the seconds between two pieces of one run)."""
     Pc, Sc = _sub(xy, 60), _sub(scan, 300)
     if anchor is not None:
         step = 0.1 if radius <= 1.5 else 0.2
@@ -133,6 +139,10 @@ def search(
         sel = ~g.blocked[::k, ::k]
         ox, oy = gx[::k, ::k][sel], gy[::k, ::k][sel]
     thetas = np.radians(np.arange(0.0, 360.0, 3.0))
+    if heading is not None and uv0 is not None and heading[1] < np.pi:
+        h0 = float(np.arctan2(uv0[1], uv0[0]))
+        d = np.angle(np.exp(1j * (thetas + h0 - heading[0])))
+        thetas = thetas[np.abs(d) <= heading[1]]
     best_per_theta = []
     for th in thetas:
         R = _rot(th)
