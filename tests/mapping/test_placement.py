@@ -168,3 +168,37 @@ def test_a_piece_after_a_long_break_is_placed_right_or_left_for_the_admin(world)
     assert errs[1][0] and errs[1][1] < 0.15 and errs[1][2] == "chain", errs
     for ok, err, _m in errs:
         assert not (ok and err > 0.5), errs  # placed means placed right
+
+
+def test_a_chained_piece_looks_wider_when_the_last_piece_drifted(world) -> None:  # type: ignore[no-untyped-def]
+    """SfM's scale creeps down a long aisle: the previous piece's last 3 m came out twice as long,
+    so its end (the chain's anchor) is about 3 m past where the cart was. The next piece fits the
+    plan poorly near that anchor; the second look finds where it really is."""
+    from worker.mapping.pipeline import place_run
+    from worker.sim.store import aisle_centre_x
+
+    spec, planner, grids, rend = world
+    x = aisle_centre_x(2)
+    smp = _drive(
+        planner, spec.entrance, np.pi / 2, [[(1.45, 4.5), (x, 4.5), (x, 12.9)], [(x, 16.0)]]
+    )
+    inside = np.nonzero((np.abs(smp["x"] - x) < 0.1) & (smp["y"] > 5.5))[0]
+    cut = int(inside[np.argmax(smp["y"][inside] > 9.0)])
+    pieces, truths, depth_of = _run_pieces(
+        smp, rend, [(0, cut), (cut + 1, len(smp["x"]))], [0.3, -1.0]
+    )
+    a = pieces[0]
+    run = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(truths[0], axis=0), axis=1))]
+    k0 = int(np.argmax(run > run[-1] - 3.0))
+    a.xy[k0 + 1 :] = a.xy[k0] + (a.xy[k0 + 1 :] - a.xy[k0]) * 2.0
+
+    def err(recheck: float, wide: float) -> tuple[bool, float]:
+        pl, ok = place_run(spec, grids, pieces, depth_of, 10.0, CAM, recheck, wide)[1]
+        assert pl is not None
+        placed, _ = pl.apply(pieces[1].xy, pieces[1].uv)
+        return ok, float(np.median(np.linalg.norm(placed - truths[1], axis=1)))
+
+    ok, e = err(0.10, 2.0)  # the defaults
+    assert ok and e < 0.15, e
+    _ok, e_before = err(float("inf"), 0.0)  # no second look: pulled towards the drifted anchor
+    assert e_before > 0.4, e_before

@@ -205,22 +205,45 @@ def labels_png(
     img.save(out)
 
 
-def _train(
-    spec: Any, split_root: Path, out: Path, epochs: int, cache: Path, runs: list[str] | None = None
-) -> dict[str, Any]:
-    """Train on ``split_root``'s train_set (only the frames of ``runs``, when given)."""
+def exact_labels(
+    labels: Path, truth: dict[str, dict[str, np.ndarray]], spec: Any, out: Path
+) -> int:
+    """The same labelled frames (images shared) with their true poses and zones: a model trained
+    on them differs from the onboarded one only by the labels."""
+    import shutil
+
+    import pyarrow as pa
+    import pyarrow.parquet as pq
+
+    from worker.sim import geometry
+
+    src, dst = labels / "train_set", out / "train_set"
+    shutil.rmtree(dst, ignore_errors=True)
+    dst.mkdir(parents=True)
+    for sub in ("rgb", "depth"):
+        os.symlink((src / sub).resolve(), dst / sub)
+    tab = pq.read_table(src / "frames.parquet").to_pandas().sort_values("line")
+    rows: list[dict[str, Any]] = []
+    lines: list[str] = []
+    for r in tab.to_dict("records"):
+        g, i = truth[str(r["run_id"])], int(r["frame_in_run"])
+        x, y, u, v = (float(g[c][i]) for c in ("x", "y", "u", "v"))
+        z = int(geometry.zone_of(spec, np.array([x]), np.array([y]))[0])
+        if z < 0:
+            continue
+        lines.append(f"{r['rgb']} {r['depth']} {x:.6f} {y:.6f} {u:.9f} {v:.9f} {z}")
+        rows.append({**r, "line": len(rows), "x": x, "y": y, "u": u, "v": v, "zone_id": z,
+                     "source": "exact"})  # fmt: skip
+    (dst / "train_set.txt").write_text("\n".join(lines) + "\n")
+    pq.write_table(pa.Table.from_pylist(rows), dst / "frames.parquet", compression="zstd")
+    return len(lines)
+
+
+def _train(spec: Any, split_root: Path, out: Path, epochs: int, cache: Path) -> dict[str, Any]:
     from worker.localize.dataset import find_split, load_egocart_split
     from worker.train.trainer import TrainConfig, train_store_model
 
-    split = find_split(split_root, "train_set")
-    frames = load_egocart_split(split, len(spec.zones))
-    if runs is not None:
-        import pyarrow.parquet as pq
-
-        tab = pq.read_table(split.parent / "frames.parquet", columns=["line", "run_id"])
-        tab = tab.to_pandas().sort_values("line")
-        keep = np.isin(tab["run_id"].astype(str).to_numpy(), runs)
-        frames = frames.subset(np.nonzero(keep)[0])
+    frames = load_egocart_split(find_split(split_root, "train_set"), len(spec.zones))
     cfg = TrainConfig(epochs=epochs, cache_dir=cache)
     t0 = time.perf_counter()
     metrics = train_store_model(spec, frames, out, cfg)
@@ -255,6 +278,10 @@ def _sessions_summary(res: dict[str, Any]) -> dict[str, Any]:
 )  # fmt: skip
 @click.option("--runs", default="", help="With --data: only these run ids (comma-separated).")
 @click.option(
+    "--placement", "placement_in", type=click.Path(path_type=Path, dir_okay=False, exists=True),
+    help="With --data: skip mapping and use this placement file (one kept by --keep).",
+)  # fmt: skip
+@click.option(
     "--workers", default=2, show_default=True,
     help="With --data: runs mapped at once, one thread each (as that many worker slots would).",
 )  # fmt: skip
@@ -284,6 +311,7 @@ def bench_onboarding(
     trips: tuple[str, ...],
     data: Path | None,
     runs: str,
+    placement_in: Path | None,
     workers: int,
     train: bool,
     baseline_model: Path | None,
@@ -336,7 +364,11 @@ def bench_onboarding(
             if not vids:
                 raise click.ClickException(f"no mapping videos in {data / 'mapping'}")
             out["store"] = {"data": str(data), "slug": spec.slug, "runs": [v.stem for v in vids]}
-            doc = map_parallel(spec, vids, root / "work", workers)
+            if placement_in is not None:
+                doc = json.loads(placement_in.read_text())
+                out["placement_reused"] = str(placement_in)
+            else:
+                doc = map_parallel(spec, vids, root / "work", workers)
             truth = mapping_truth(data)  # after mapping: the mapping never sees it
         t_map = time.perf_counter() - t0
         auto_ids = {p["id"] for p in doc["pieces"] if p["status"] == "placed"}
@@ -364,7 +396,7 @@ def bench_onboarding(
         if train and data is not None:
             out.update(
                 _train_and_compare(
-                    doc, spec, data, root, baseline_model, n_sessions, epochs, label_fps
+                    doc, spec, data, root, baseline_model, n_sessions, epochs, label_fps, truth
                 )
             )
             out["map_plus_train_s"] = round(t_map + out["onboarded"]["train_s"], 1)
@@ -383,7 +415,8 @@ def _train_and_compare(
     baseline_model: Path | None,
     n_sessions: int,
     epochs: int,
-    label_fps: float = 3.0,
+    label_fps: float,
+    truth: dict[str, dict[str, np.ndarray]],
 ) -> dict[str, Any]:
     """Labels -> model; exact poses -> model (or the given one); both on the held-out sessions."""
     from worker.localize.bench import evaluate_sessions
@@ -396,9 +429,10 @@ def _train_and_compare(
     onb = _train(spec, labels, root / "model-onboarded", epochs, cache)
     onb["labels"] = {k: v for k, v in res.items() if k != "frames_per_zone"}
     if baseline_model is None:
-        # the same runs' exact poses: what the labels would be if SfM and placement were perfect
-        runs = [r["run_id"] for r in doc["runs"]]
-        base = _train(spec, data, root / "model-exact", epochs, cache, runs)
+        # the same frames with their exact poses: what the labels would be if SfM and placement
+        # were perfect (the frames SfM could not place are missing from both)
+        exact_labels(labels, truth, spec, root / "labels-exact")
+        base = _train(spec, root / "labels-exact", root / "model-exact", epochs, cache)
         baseline_model = root / "model-exact"
     else:
         base = {"model": str(baseline_model)}

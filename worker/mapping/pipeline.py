@@ -28,6 +28,11 @@ ENTRANCE_RADIUS_M = 0.6
 # loose by a few degrees, and the cart turns at most about 90 deg/s during a break
 CHAIN_SPEED_MPS = 1.3  # walking pace and a little more
 CHAIN_MAX_RADIUS_M = 10.0  # beyond this the whole floor is searched
+# second look: a chained pose costing more than this is searched again this much wider. Chosen by
+# worker/sweeps/chain_placement.py on the egocart layout's two mapping tours (validation): 2
+# misplaced pieces -> 0, 93 -> 95 of 105 placed without clicks; 0.09-0.12 gave the same result
+CHAIN_RECHECK_COST = 0.10
+CHAIN_WIDE_M = 2.0
 CHAIN_TURN_DEG = 25.0
 CHAIN_TURN_DEG_S = 90.0
 START_WINDOW_S = 6.0  # a first piece starting this soon after the video start is near the entrance
@@ -153,6 +158,8 @@ def place_run(
     depth_of: Callable[[int], np.ndarray | None],
     fps: float,
     cam: Intrinsics,
+    recheck_cost: float = CHAIN_RECHECK_COST,
+    wide_m: float = CHAIN_WIDE_M,
 ) -> list[tuple[Placement | None, bool]]:
     """Place a run's pieces (in time order) on the plan: (best pose found, accepted) per piece.
 
@@ -185,10 +192,20 @@ def place_run(
                 h_end = ppl.apply(pp.xy[k : k + 1], pp.uv[k : k + 1])[1][0]
                 tol = min(np.pi, math.radians(CHAIN_TURN_DEG + CHAIN_TURN_DEG_S * gap_s))
                 if r <= CHAIN_MAX_RADIUS_M:
-                    pl = search(
-                        grids, p.xy, scan, (float(end[0]), float(end[1])), r, "chain",
-                        heading=(math.atan2(h_end[1], h_end[0]), tol), uv0=p.uv[0],
-                    )  # fmt: skip
+                    anchor = (float(end[0]), float(end[1]))
+                    facing = (math.atan2(h_end[1], h_end[0]), tol)
+                    pl = search(grids, p.xy, scan, anchor, r, "chain", facing, p.uv[0])
+                    if pl.cost > recheck_cost and wide_m > 0:
+                        # a poor fit near the anchor: the previous piece's tail may have drifted
+                        # (scale creeps down a long aisle). Look wider; take a clearly better pose
+                        # there, and leave the piece to the admin when it is not clear.
+                        wide = search(
+                            grids, p.xy, scan, anchor, r + wide_m, "chain", facing, p.uv[0]
+                        )
+                        if wide.cost < pl.cost - 1e-6:  # a better pose further off
+                            if not accepted(wide):  # ... but not a clear one
+                                wide.margin = min(wide.margin, 0.0)
+                            pl = wide
                 else:
                     pl = search(grids, p.xy, scan, None, 0.0, "search")
             else:

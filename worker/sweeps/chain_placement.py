@@ -1,0 +1,112 @@
+"""Sweep of the chained placement's second look, on pieces `egocart map` already reconstructed.
+
+    python -m worker.sweeps.chain_placement --placement P.json --data STORE [--data ...]
+
+P.json is a placement file kept by `egocart bench onboarding --data STORE --keep DIR`
+(DIR/placement.json): its pieces hold each sub-model's path in its own frame, so placement can be
+run again with other settings in seconds, without SfM. Every setting places every run from
+scratch (`place_run`), then the bench's admin stand-in clicks the pieces left over, and the labels
+are scored against the store's hidden ground truth (`worker.sim.truth`).
+
+Use it on validation stores only: the onboarding figures reported in docs/onboarding.md for a
+layout are measured on a layout this sweep never saw.
+"""
+
+from __future__ import annotations
+
+import copy
+import json
+from pathlib import Path
+from typing import Any
+
+import click
+import numpy as np
+
+from backend.domain.spec import StoreSpec
+from worker.mapping.camera import Intrinsics
+from worker.mapping.doc import piece_from_doc, placement_json
+from worker.mapping.pipeline import depth_dir_for, place_run
+from worker.mapping.placement import PlanGrids
+from worker.mapping.reconstruct import _read_depth
+
+SETTINGS: list[tuple[float, float]] = [
+    # (re-check when the chained pose costs more than this, widen the search by this many metres)
+    (float("inf"), 0.0),  # no second look (the rule before this sweep)
+    (0.12, 2.0),
+    (0.10, 2.0),
+    (0.09, 2.0),
+    (0.10, 3.0),
+    (0.08, 3.0),
+]
+
+
+def replace_doc(
+    spec: StoreSpec, doc: dict[str, Any], recheck_cost: float, wide_m: float
+) -> dict[str, Any]:
+    """The document with every piece placed again from scratch with these settings."""
+    import functools
+
+    out = copy.deepcopy(doc)
+    cam = Intrinsics(height_m=spec.camera_height_m)
+    grids = PlanGrids.for_spec(spec, cam.height_m)
+    for run in out["runs"]:
+        ps = [d for d in out["pieces"] if d["run_id"] == run["run_id"]]
+        ps.sort(key=lambda d: d["frames"][0])
+        pieces = [piece_from_doc(d) for d in ps]
+        c = cam.scaled_to(run["width"], run["height"]) if run["width"] != cam.width else cam
+        depth_of = functools.partial(_read_depth, depth_dir_for(Path(run["video"])))
+        res = place_run(
+            spec, grids, pieces, depth_of, float(run["fps"]), c,
+            recheck_cost=recheck_cost, wide_m=wide_m,
+        )  # fmt: skip
+        for d, (pl, ok) in zip(ps, res, strict=True):
+            d["candidate"] = placement_json(pl)
+            d["placement"] = placement_json(pl) if ok else None
+            d["status"] = "placed" if ok else "needs points"
+    return out
+
+
+@click.command()
+@click.option(
+    "--placement", "placements", multiple=True, required=True,
+    type=click.Path(path_type=Path, dir_okay=False, exists=True),
+)  # fmt: skip
+@click.option(
+    "--data", "datas", multiple=True, required=True,
+    type=click.Path(path_type=Path, file_okay=False, exists=True),
+)  # fmt: skip
+def main(placements: tuple[Path, ...], datas: tuple[Path, ...]) -> None:
+    from worker.mapping.bench import click_stand_in, score_labels
+    from worker.sim.truth import mapping_truth
+
+    stores = []
+    for p, d in zip(placements, datas, strict=True):
+        stores.append(
+            (json.loads(p.read_text()), StoreSpec.load(d / "store.json"), mapping_truth(d))
+        )
+    print("recheck  wide  | pieces  by search  misplaced  clicks | labelled  pos mean  p90  max")
+    for recheck, wide in SETTINGS:
+        tot = {"pieces": 0, "auto": 0, "bad": 0, "clicks": 0}
+        errs = []
+        lab = []
+        for doc0, spec, truth in stores:
+            doc = replace_doc(spec, doc0, recheck, wide)
+            tot["pieces"] += len(doc["pieces"])
+            tot["auto"] += sum(d["status"] == "placed" for d in doc["pieces"])
+            tot["clicks"] += click_stand_in(doc, truth, spec, 0)
+            sc = score_labels(doc, truth)
+            tot["bad"] += len(sc["misplaced_pieces"])
+            errs.append(sc["pos_err_m"])
+            lab.append(sc["labelled_frac"])
+        print(
+            f"{recheck:7.2f} {wide:5.1f}  | {tot['pieces']:6d} {tot['auto']:10d} {tot['bad']:10d}"
+            f" {tot['clicks']:7d} | {np.mean(lab):8.3f} "
+            + "  ".join(
+                f"{e.get('mean', float('nan')):.3f}/{e.get('p90', 0):.2f}/{e.get('max', 0):.2f}"
+                for e in errs
+            )
+        )
+
+
+if __name__ == "__main__":
+    main()
