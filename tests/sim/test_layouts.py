@@ -237,3 +237,58 @@ def test_cli_if_stale_knows_the_layout(lshape_store: Path) -> None:
     assert res.exit_code == 0 and "up to date" in res.output
     res = CliRunner().invoke(demo_store, ["generate", "--out", "x", "--layout", "nope"])
     assert res.exit_code != 0 and "nope" in res.output
+
+
+def test_the_onboarding_bench_scores_labels_against_that_truth(
+    lshape_store: Path, tmp_path: Path
+) -> None:
+    """The bench's scoring on a placement whose first piece is the true path (seen in a turned
+    frame and turned back) and whose second is 3 m off: the first scores zero error and trains the
+    same labels as the exact poses, the second is listed as misplaced."""
+    from worker.mapping.bench import exact_labels, score_labels
+    from worker.mapping.labels import write_labels
+    from worker.sim.truth import mapping_truth
+
+    spec = StoreSpec.load(lshape_store / "store.json")
+    truth = mapping_truth(lshape_store)
+    rid = sorted(truth)[0]
+    g = truth[rid]
+    n = len(g["x"])
+    th = np.pi / 2
+    R = np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+    pieces = []
+    for i, (a, b, shift) in enumerate(((0, n // 2, 0.0), (n // 2 + 5, n, 3.0))):
+        f = np.arange(a, b, 3)
+        xy = np.c_[g["x"][f], g["y"][f]] @ R  # the path in a frame turned by -90 deg
+        uv = np.c_[g["u"][f], g["v"][f]] @ R
+        pl = {"R": R.tolist(), "t": [shift, 0.0], "method": "search", "cost": 0.05,
+              "blocked_frac": 0.0, "scan_m": 0.05, "margin": 0.2, "residual_m": None}  # fmt: skip
+        pieces.append(
+            {"id": f"{rid}.{i}", "run_id": rid, "frames": f.tolist(),
+             "span_s": [a / 10, b / 10], "xy": xy.tolist(), "uv": uv.tolist(), "scale": 1.0,
+             "checks": {}, "candidate": pl, "placement": pl, "status": "placed"}
+        )  # fmt: skip
+    video = lshape_store / "mapping" / f"{rid}.mp4"
+    run = {"run_id": rid, "video": str(video), "fps": 10.0, "n_frames": n, "width": 160,
+           "height": 120, "keyframes": 0, "depth": True}  # fmt: skip
+    doc = {"version": 1, "store_id": spec.slug, "runs": [run], "pieces": pieces,
+           "unplaced_spans": []}  # fmt: skip
+
+    sc = score_labels(doc, truth)
+    assert [m["piece"] for m in sc["misplaced_pieces"]] == [f"{rid}.1"]
+    assert sc["misplaced_pieces"][0]["median_err_m"] == pytest.approx(3.0, abs=0.01)
+    assert sc["labelled_frac"] > 0.9  # the 0.5 s between the pieces is bridged
+    doc["pieces"] = pieces[:1]
+    sc = score_labels(doc, truth)
+    # frames between keyframes are interpolated: exact on straight stretches, a little off in turns
+    assert sc["pos_err_m"]["max"] < 0.05 and sc["heading_err_deg"]["mean"] < 0.5
+
+    res = write_labels(doc, spec, tmp_path / "labels", 3.0)
+    assert exact_labels(tmp_path / "labels", truth, spec, tmp_path / "exact") == res["frames"]
+    ours = (tmp_path / "labels" / "train_set" / "train_set.txt").read_text().splitlines()
+    exact = (tmp_path / "exact" / "train_set" / "train_set.txt").read_text().splitlines()
+    for a, b in zip(ours, exact, strict=True):
+        pa_, pb = a.split(), b.split()
+        assert pa_[:2] == pb[:2]  # the same image, only the label may differ
+        assert np.allclose([float(v) for v in pa_[2:6]], [float(v) for v in pb[2:6]], atol=0.05)
+        assert pa_[6] == pb[6] or abs(float(pa_[2]) - float(pb[2])) < 0.05

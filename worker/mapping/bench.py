@@ -371,7 +371,12 @@ def bench_onboarding(
                 doc = map_parallel(spec, vids, root / "work", workers)
             truth = mapping_truth(data)  # after mapping: the mapping never sees it
         t_map = time.perf_counter() - t0
-        auto_ids = {p["id"] for p in doc["pieces"] if p["status"] == "placed"}
+        # placed by the search (a reused placement also holds the clicks it was given)
+        auto_ids = {
+            p["id"]
+            for p in doc["pieces"]
+            if p["status"] == "placed" and p["placement"]["method"] not in ("points", "moved")
+        }
         auto = len(auto_ids)
         clicks = click_stand_in(doc, truth, spec, seed)
         out.update(score_labels(doc, truth))
