@@ -24,8 +24,6 @@ from worker.mapping.reconstruct import _read_depth, reconstruct, segments
 
 Progress = Callable[[str, float], None]
 ENTRANCE_RADIUS_M = 0.6
-# a chained piece starts facing about where the previous one ended: SfM's first keyframes are
-# loose by a few degrees, and the cart turns at most about 90 deg/s during a break
 CHAIN_SPEED_MPS = 1.3  # walking pace and a little more
 CHAIN_MAX_RADIUS_M = 10.0  # beyond this the whole floor is searched
 # second look: a chained pose costing more than this is searched again this much wider. Chosen by
@@ -33,6 +31,8 @@ CHAIN_MAX_RADIUS_M = 10.0  # beyond this the whole floor is searched
 # misplaced pieces -> 0, 93 -> 95 of 105 placed without clicks; 0.09-0.12 gave the same result
 CHAIN_RECHECK_COST = 0.10
 CHAIN_WIDE_M = 2.0
+# a chained piece starts facing about where the previous one ended: SfM's first keyframes are
+# loose by a few degrees, and the cart turns at most about 90 deg/s during a break
 CHAIN_TURN_DEG = 25.0
 CHAIN_TURN_DEG_S = 90.0
 START_WINDOW_S = 6.0  # a first piece starting this soon after the video start is near the entrance
@@ -184,12 +184,12 @@ def place_run(
                 # where the two overlap (sub-models of one segment can share keyframes), its
                 # keyframe at this piece's first frame
                 k = min(int(np.searchsorted(pp.frames, p.frames[0])), len(pp.frames) - 1)
-                end = ppl.apply(pp.xy[k : k + 1], pp.uv[k : k + 1])[0][0]
+                ends, facings = ppl.apply(pp.xy[k : k + 1], pp.uv[k : k + 1])
+                end, h_end = ends[0], facings[0]
                 gap_s = max(0.0, (p.frames[0] - pp.frames[k]) / fps)
                 # as far as a cart can roll in the gap: a tighter cap put the piece where it
                 # could not be, and a look-alike spot inside the cap passed the checks
                 r = 0.4 + CHAIN_SPEED_MPS * gap_s
-                h_end = ppl.apply(pp.xy[k : k + 1], pp.uv[k : k + 1])[1][0]
                 tol = min(np.pi, math.radians(CHAIN_TURN_DEG + CHAIN_TURN_DEG_S * gap_s))
                 if r <= CHAIN_MAX_RADIUS_M:
                     anchor = (float(end[0]), float(end[1]))
