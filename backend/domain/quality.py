@@ -60,3 +60,72 @@ def review_reason(q: dict[str, Any], threshold: float = REVIEW_SHARE) -> str | N
         f"{100 * share:.0f} % of frames do not look like this store: is it the right store? "
         "(excluded from analytics until an administrator includes it)"
     )
+
+
+# A model is trusted when, on stretches of its own runs it never trained on (the held-out
+# blocks, smoothed as 10 s runs), it finds the right zone and place often enough. Chosen on
+# validation data only, the held-out blocks of two demo-store models: all 10 training runs gave
+# 91.9 % and 0.20 m (median), two tours 63 % and 1.84 m; the limits lie between, leaving the
+# well-trained model room to vary (docs/trust.md, "A model trained on too little material").
+MODEL_MIN_ZONE_ACC = 0.8
+MODEL_MAX_POS_MEDIAN_M = 1.0
+
+
+def model_trust(metrics: dict[str, Any]) -> dict[str, Any]:
+    """Whether a model's held-out figures vouch for the sessions it localizes.
+
+    Judged on the smoothed held-out blocks (``metrics["held_out"]``, see
+    worker.train.trainer.held_out_summary); a model trained before those were recorded is
+    judged on its per-frame validation figures (``metrics["val"]``): the median position error of
+    the better of its two heads only.
+    Returns {"trusted", "reason", "detail" (the reason without its opening), "zone_acc",
+    "pos_median_m", "frames", "judged_on"}; a model with no figures at all is not judged."""
+    h = metrics.get("held_out") or {}
+    heads = [v for v in (metrics.get("val") or {}).values() if isinstance(v, dict)]
+    acc = pos = n = on = None
+    if h.get("zone_acc") is not None:
+        acc, pos, n, on = h["zone_acc"], h.get("pos_median_m"), h.get("frames"), "held_out"
+    elif heads:
+        # per-frame zone figures run lower than smoothed ones: only the position is judged
+        pos = min(v["pos_median_m"] for v in heads)
+        n, on = metrics.get("val_frames"), "val"
+    weak = []
+    if acc is not None and acc < MODEL_MIN_ZONE_ACC:
+        weak.append(
+            f"finds the right zone for {100 * acc:.0f} % of frames "
+            f"(trusted from {100 * MODEL_MIN_ZONE_ACC:.0f} %)"
+        )
+    if pos is not None and pos > MODEL_MAX_POS_MEDIAN_M:
+        weak.append(
+            f"places them {pos:.1f} m off (median; trusted up to {MODEL_MAX_POS_MEDIAN_M:.1f} m)"
+        )
+    detail = reason = None
+    if weak:
+        detail = (
+            f"on stretches of its mapping videos it did not train on, it {' and '.join(weak)}. "
+            "Record more mapping videos (every aisle both ways, and trips like a shopper's) "
+            "and accept the placement again"
+        )
+        reason = f"the store's model is provisional: {detail}"
+    return {
+        "trusted": not weak,
+        "reason": reason,
+        "detail": detail,
+        "zone_acc": acc,
+        "pos_median_m": pos,
+        "frames": n,
+        "judged_on": on,
+    }
+
+
+def session_review_reason(q: dict[str, Any], model_metrics: dict[str, Any] | None) -> str | None:
+    """Why a localized session is not ready: its frames do not look like the store, or the model
+    that localized it is provisional (``model_trust``); None when it can be trusted."""
+    reason = review_reason(q)
+    if reason is None and model_metrics is not None:
+        trust = model_trust(model_metrics)
+        if not trust["trusted"]:
+            reason = (
+                f"{trust['reason']} (excluded from analytics until an administrator includes it)"
+            )
+    return reason

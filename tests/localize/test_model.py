@@ -71,7 +71,7 @@ def test_the_fused_backbone_computes_the_packages_features() -> None:
     assert not any(isinstance(m, torch.nn.BatchNorm2d) for m in ex.fused.modules())
 
 
-def test_metrics_record_the_epochs_that_ran(tmp_path) -> None:  # type: ignore[no-untyped-def]
+def test_metrics_record_the_epochs_that_ran_and_whether_the_model_is_trusted(tmp_path) -> None:  # type: ignore[no-untyped-def]
     """A small store trains past the requested epochs to reach min_steps; metrics.json says so
     (it recorded the configured number)."""
     import json
@@ -102,3 +102,8 @@ def test_metrics_record_the_epochs_that_ran(tmp_path) -> None:  # type: ignore[n
     assert (
         json.loads((tmp_path / "model" / "metrics.json").read_text())["epochs"] == metrics["epochs"]
     )
+    # 40 scattered frames cannot place a cart between them: the smoothed held-out blocks say
+    # so, and the model is provisional (its sessions would wait for review)
+    held, trust = metrics["held_out"], metrics["trust"]
+    assert held["frames"] > 0 and held["pos_median_m"] > 1.0, held
+    assert not trust["trusted"] and "m off" in trust["reason"], trust

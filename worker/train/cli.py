@@ -37,9 +37,10 @@ def _load_store(store_id: str, data: Path | None, store_json: Path | None) -> St
 def register(
     store: StoreSpec, store_id: str, model_dir: Path, metrics: dict[str, Any], version: str
 ) -> str:
-    """Record the model version for the store in the metadata DB and make it active."""
+    """Record the model version for the store in the metadata DB; make it active unless it is
+    provisional and the store has a trusted one (``activation_by_trust``)."""
     from backend.db.session import session_scope
-    from backend.modelversions.service import register_model_version
+    from backend.modelversions.service import activation_by_trust, register_model_version
     from backend.stores.service import get_store, upsert_store
 
     settings = get_settings()
@@ -48,15 +49,17 @@ def register(
             if store.slug != store_id:
                 raise click.ClickException(f"store {store_id!r} is not in the metadata DB")
             upsert_store(db, spec=store, stores_root=settings.stores_dir, source_dir=None)
+        activate, why = activation_by_trust(db, store_id=store_id, metrics=metrics)
         mv = register_model_version(
             db,
             store_id=store_id,
             path=str(model_dir),
             metrics=metrics,
             version=version,
-            activate=True,
+            activate=activate,
         )
-        return f"{store_id} version {mv.version} (id {mv.id}) is now active"
+        state = "is now active" if activate else "is registered, not active"
+        return f"{store_id} version {mv.version} (id {mv.id}) {state}: {why}"
 
 
 @click.command("train")
@@ -176,8 +179,19 @@ def train(
         f"zones {v['posenet']['zone_acc_pct']:.1f}%; 1-NN {v['knn']['pos_mean_m']:.2f} m; "
         f"trained in {metrics['train_seconds']:.0f} s"
     )
+    h, trust = metrics["held_out"], metrics["trust"]
+    if h["zone_acc"] is not None:
+        console.print(
+            f"held-out blocks smoothed ({h['frames']} frames): zones {100 * h['zone_acc']:.1f} %, "
+            f"position {h['pos_median_m'] if h['pos_median_m'] is not None else '-'} m median; "
+            + ("trusted" if trust["trusted"] else f"PROVISIONAL: {trust['reason']}")
+        )
     if no_register:
         console.print(f"model written to {out} (not registered)")
     else:
         console.print(register(store, store_id, Path(out).resolve(), metrics, version))
-    click.echo(json.dumps({"model_dir": str(out), "version": version, "val": v}))
+    click.echo(
+        json.dumps(
+            {"model_dir": str(out), "version": version, "val": v, "trusted": trust["trusted"]}
+        )
+    )

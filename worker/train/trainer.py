@@ -15,6 +15,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from backend.domain.quality import model_trust
 from backend.domain.spec import StoreSpec
 from worker.localize.artifact import save_artifact
 from worker.localize.backbone import (
@@ -294,6 +295,8 @@ def _fit_calibration(
     block = (pos_in_run // cfg.val_block + frames.run * 7919)[va]
     dt = frames.step_seconds(1.0 / 3.0)
     confs, hits = [], []
+    held_zone: list[np.ndarray] = []
+    held_pos: list[np.ndarray] = []
     paths: list[float] = []
     blocks = np.unique(block)
     # At most 40 blocks (1200 frames): enough bins for an isotonic fit, bounded training time.
@@ -309,6 +312,9 @@ def _fit_calibration(
         keep = track.zone_id >= 0
         confs.append(track.zone_confidence[keep])
         hits.append(track.zone_id[keep] == frames.zone[rows][keep])
+        # what a cart on an unseen stretch gets: an unlocalized frame counts as a miss
+        held_zone.append(track.zone_id == frames.zone[rows])
+        held_pos.append(position_errors(track.xy[keep], frames.xy[rows][keep]))
         progress("calibration", (k + 1) / len(blocks))
     conf = np.concatenate(confs) if confs else np.zeros(0)
     hit = np.concatenate(hits) if hits else np.zeros(0, bool)
@@ -317,7 +323,22 @@ def _fit_calibration(
         cal["val_ece_raw"] = reliability(conf, hit)[0]
     # the store's own track consistency on unseen stretches: the floor of the whole-video test
     cal["path_consistency_blocks"] = [round(v, 4) for v in paths]
+    cal["held_out"] = held_out_summary(held_zone, held_pos)
     return cal
+
+
+def held_out_summary(zone_hits: list[np.ndarray], pos_err: list[np.ndarray]) -> dict[str, Any]:
+    """The smoothed held-out blocks in the figures a model is trusted by (backend.domain.quality)."""
+    hit = np.concatenate(zone_hits) if zone_hits else np.zeros(0, bool)
+    err = np.concatenate(pos_err) if pos_err else np.zeros(0)
+    return {
+        "blocks": len(zone_hits),
+        "frames": len(hit),
+        "zone_acc": round(float(hit.mean()), 4) if len(hit) else None,
+        "pos_median_m": round(float(np.median(err)), 3) if len(err) else None,
+        "pos_mean_m": round(float(err.mean()), 3) if len(err) else None,
+        "localized_share": round(float(len(err) / len(hit)), 4) if len(hit) else None,
+    }
 
 
 def train_store_model(
@@ -404,6 +425,7 @@ def train_store_model(
     save_artifact(out_dir, pose=pose, index=index, store=store, config=config, metrics=metrics)
     cal = _fit_calibration(Path(out_dir), idx_tr, clean, va, frames, cfg, extractor, progress)
     blocks_pc = cal.pop("path_consistency_blocks", [])
+    metrics["held_out"] = cal.pop("held_out")
     config["calibration"] = cal
     if blocks_pc:
         if len(blocks_pc) >= PATH_MIN_BLOCKS:
@@ -414,6 +436,7 @@ def train_store_model(
         config["ood"] = ood.to_dict()
     metrics["calibration"] = {k: v for k, v in cal.items() if k not in ("x", "y")}
     metrics["train_seconds"] = round(time.perf_counter() - t0, 1)
+    metrics["trust"] = model_trust(metrics)
     save_artifact(out_dir, pose=pose, index=index, store=store, config=config, metrics=metrics)
     progress("done", 1.0)
     return metrics
