@@ -11,6 +11,7 @@ from pydantic import BaseModel
 from sqlalchemy import select
 
 from backend.api.deps import DbSession
+from backend.domain.quality import model_trust
 from backend.modelversions.models import ModelVersion
 from backend.modelversions.service import activate_model_version, list_model_versions
 from backend.stores.models import Store
@@ -38,12 +39,19 @@ class ModelVersionOut(BaseModel):
     validation: dict[str, ValidationFigures]
     labels_source: str | None  # "sfm": labelled from the store's mapping videos
     train_seconds: float | None
+    # backend.domain.quality.model_trust: a provisional model's sessions end "needs review"
+    trusted: bool
+    trust_reason: str | None
+    trust_detail: str | None  # the reason without "the store's model is provisional: "
+    held_out_zone_acc_pct: float | None  # the figures it is judged on
+    held_out_pos_median_m: float | None
 
 
 def _out(mv: ModelVersion) -> ModelVersionOut:
     m: dict[str, Any] = mv.metrics or {}
     val = m.get("val") if isinstance(m.get("val"), dict) else {}
     labels = m.get("labels") if isinstance(m.get("labels"), dict) else {}
+    trust = model_trust(m)
 
     def num(v: Any) -> Any:
         return v if isinstance(v, int | float) and not isinstance(v, bool) else None
@@ -63,6 +71,11 @@ def _out(mv: ModelVersion) -> ModelVersionOut:
         },
         labels_source=str(labels["source"]) if labels and "source" in labels else None,
         train_seconds=num(m.get("train_seconds")),
+        trusted=bool(trust["trusted"]),
+        trust_reason=trust["reason"],
+        trust_detail=trust["detail"],
+        held_out_zone_acc_pct=None if trust["zone_acc"] is None else 100.0 * trust["zone_acc"],
+        held_out_pos_median_m=num(trust["pos_median_m"]),
     )
 
 

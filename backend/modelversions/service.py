@@ -8,6 +8,7 @@ from typing import Any
 from sqlalchemy import select, update
 from sqlalchemy.orm import Session
 
+from backend.domain.quality import model_trust
 from backend.modelversions.models import ModelVersion
 
 
@@ -63,3 +64,18 @@ def list_model_versions(db: Session, *, store_id: str) -> list[ModelVersion]:
             .order_by(ModelVersion.created_at.desc(), ModelVersion.id.desc())
         ).scalars()
     )
+
+
+def activation_by_trust(db: Session, *, store_id: str, metrics: dict[str, Any]) -> tuple[bool, str]:
+    """Whether a newly trained model should become active, and the sentence that says why.
+
+    A trusted model (backend.domain.quality.model_trust) always does. A provisional one does
+    only where the store has no trusted active model, so that uploads are localized at all;
+    its sessions then end "needs review". It never replaces a trusted model."""
+    trust = model_trust(metrics)
+    if trust["trusted"]:
+        return True, "trusted on its held-out stretches; active"
+    active = get_active_model_version(db, store_id=store_id)
+    if active is not None and model_trust(active.metrics or {})["trusted"]:
+        return False, f"{trust['reason']}; the trusted version {active.version} stays active"
+    return True, f"{trust['reason']}; active as provisional: its sessions need review"

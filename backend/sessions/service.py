@@ -12,7 +12,8 @@ from sqlalchemy.orm import Session
 from backend.analytics.db import AnalyticsDB
 from backend.db.base import utcnow
 from backend.db.session import session_scope
-from backend.domain.quality import quality, review_reason
+from backend.domain.quality import quality, session_review_reason
+from backend.modelversions.models import ModelVersion
 from backend.sessions.models import CartSession, SessionStatus
 
 log = logging.getLogger("egocart.ingest")
@@ -66,13 +67,23 @@ def ingest_written_sessions(url: str, analytics: AnalyticsDB, *, data_dir: Path)
     with session_scope(url) as db:
         pending = list(
             db.execute(
-                select(CartSession.id, CartSession.trajectory_path, CartSession.source).where(
-                    CartSession.status == SessionStatus.written.value
-                )
+                select(
+                    CartSession.id,
+                    CartSession.trajectory_path,
+                    CartSession.source,
+                    CartSession.model_version_id,
+                ).where(CartSession.status == SessionStatus.written.value)
             ).all()
         )
+        model_ids = {m for *_, m in pending if m is not None}
+        model_metrics = {
+            mv.id: mv.metrics or {}
+            for mv in db.execute(
+                select(ModelVersion).where(ModelVersion.id.in_(model_ids))
+            ).scalars()
+        }
     done = 0
-    for sid, rel, source in pending:
+    for sid, rel, source, model_id in pending:
         path = data_dir / rel if rel else None
         reason = None
         q: dict[str, Any] | None = None
@@ -81,7 +92,9 @@ def ingest_written_sessions(url: str, analytics: AnalyticsDB, *, data_dir: Path)
                 raise FileNotFoundError(f"trajectory file {path} is missing")
             if source == "localized":
                 q = trajectory_quality(path)
-                reason = review_reason(q)
+                reason = session_review_reason(
+                    q, None if model_id is None else model_metrics.get(model_id)
+                )
             if reason is None:
                 analytics.ingest_session(path, sid)
         except Exception as exc:

@@ -219,3 +219,26 @@ def test_admin_turns_and_drags_a_piece_and_switches_the_model(
     with session_scope(url, writes=False) as db:
         active = get_active_model_version(db, store_id=STORE_ID)
         assert active is not None and active.version == "browser-second"
+
+    # a model from too little material (the two-tour model's smoothed held-out figures) is
+    # marked provisional; activated by hand, the page says its sessions wait for review
+    weak = {**metrics, "held_out": {"frames": 180, "zone_acc": 0.63, "pos_median_m": 1.84}}
+    with session_scope(url) as db:
+        register_model_version(
+            db, store_id=STORE_ID, path=str(path), metrics=weak, version="browser-weak",
+            activate=False,
+        )  # fmt: skip
+    page.reload()
+    weak_row = table.locator('tr[data-version="browser-weak"]')
+    expect(weak_row.locator(".badge-provisional")).to_have_text("provisional")
+    expect(weak_row).to_contain_text("1.84 m · 63 %")
+    expect(page.get_by_test_id("provisional-model")).to_have_count(0)
+    weak_row.get_by_role("button", name="Activate version browser-weak").click()
+    expect(page.get_by_test_id("provisional-model")).to_contain_text(
+        "Version browser-weak is provisional, so every session it localizes waits for review. "
+        "On stretches of its mapping videos it did not train on, it finds the right zone for "
+        "63 % of frames"
+    )
+    second.get_by_role("button", name="Activate version browser-second").click()
+    expect(second).to_have_attribute("data-active", "true")
+    expect(page.get_by_test_id("provisional-model")).to_have_count(0)

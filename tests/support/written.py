@@ -27,6 +27,7 @@ def write_session(
     unlocalized: int = 0,
     sigma_m: float = 0.4,
     confidence: float = 0.9,
+    model_version_id: int | None = None,
 ) -> Path:
     """A straight walk of n frames at 3 fps from x = 1 to 9 m (zone 0, then zone 1 from x = 5),
     whose last `unlocalized` frames were not placed; returns the Parquet file's path."""
@@ -70,6 +71,7 @@ def write_session(
                 duration_s=float(t[-1]),
                 frames=n,
                 trajectory_path=str(path.relative_to(settings.data_dir)),
+                model_version_id=model_version_id,
             )
         )
     return path

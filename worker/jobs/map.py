@@ -128,10 +128,18 @@ def _accept(ctx: JobContext) -> None:
     except LocalizationError as exc:
         raise JobFailed(str(exc)) from exc
     metrics["labels"] = {"source": "sfm", **res}
-    from backend.modelversions.service import register_model_version
+    from backend.modelversions.service import activation_by_trust, register_model_version
 
     with session_scope(url) as db:
+        # a provisional model (too little material) never replaces a trusted one
+        activate, why = activation_by_trust(db, store_id=store_id, metrics=metrics)
+        metrics["activation"] = why
         register_model_version(
-            db, store_id=store_id, path=str(Path(out).resolve()), metrics=metrics, version=version
+            db,
+            store_id=store_id,
+            path=str(Path(out).resolve()),
+            metrics=metrics,
+            version=version,
+            activate=activate,
         )
-    ctx.progress(100, "done", force=True)
+    ctx.progress(100, "done" if activate else "done (not activated)", force=True)

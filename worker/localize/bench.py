@@ -150,9 +150,9 @@ def evaluate_sessions(data: Path, model_dir: Path, sample_fps: float, limit: int
     """Localize demo session videos end to end; dwell error and speed per stage."""
     import pyarrow.parquet as pq
 
-    from backend.domain.quality import quality, review_reason
+    from backend.domain.quality import quality, session_review_reason
     from backend.domain.spec import StoreSpec
-    from worker.localize.artifact import STORE
+    from worker.localize.artifact import METRICS, STORE
     from worker.localize.pipeline import get_localizer, localize_video_timed
     from worker.localize.video import decode_sampled
 
@@ -161,6 +161,9 @@ def evaluate_sessions(data: Path, model_dir: Path, sample_fps: float, limit: int
         return {}
     store = StoreSpec.load(model_dir / STORE)
     loc = get_localizer(model_dir)
+    mf = model_dir / METRICS
+    # a session from a provisional model ends "needs review" in the product too
+    model_metrics = json.loads(mf.read_text()) if mf.is_file() else None
     out: list[dict[str, Any]] = []
     stage_tot: dict[str, float] = {}
     frames_tot = 0
@@ -209,7 +212,7 @@ def evaluate_sessions(data: Path, model_dir: Path, sample_fps: float, limit: int
                 "zone_acc_pct": zacc,
                 "unlocalized_pct": 100.0 * q["unlocalized_frames"] / max(1, q["frames"]),
                 "quality_score": q["score"],
-                "verdict": "needs review" if review_reason(q) else "ready",
+                "verdict": "needs review" if session_review_reason(q, model_metrics) else "ready",
             }
         )
         for k, v in times.items():

@@ -10,6 +10,8 @@ type ModelVersion = Schemas["ModelVersionOut"];
 /** Said wherever a store has no active model (the API refuses its shopper uploads: 409). */
 export const NO_ACTIVE_MODEL = "No active model: uploads for this store are refused until one is trained and activated.";
 
+const capitalized = (s: string | null | undefined) => (s ? s[0].toUpperCase() + s.slice(1) : "");
+
 function figures(m: ModelVersion, which: string) {
   const v = m.validation[which];
   if (!v) return "—";
@@ -46,14 +48,20 @@ export function ModelVersions({ storeId, admin, onChange }: { storeId: string; a
       {models.state === "error" && <ErrorBox message={models.message} />}
       {msg && <p class={msg.error ? "error" : "ok"} role="status" data-testid="model-message">{msg.text}</p>}
       {models.state === "ok" && !active && <p class="error" data-testid="no-active-model">{NO_ACTIVE_MODEL}</p>}
+      {active && !active.trusted && (
+        <p class="state warning" role="alert" data-testid="provisional-model">
+          Version {active.version} is provisional, so every session it localizes waits for review. {capitalized(active.trust_detail)}.
+        </p>
+      )}
       {models.state === "ok" && !rows.length && <Empty>No model trained yet: accept the mapping below to train the first.</Empty>}
       {rows.length > 0 && (
         <table data-testid="model-versions">
           <caption class="muted small">
-            Validation on the held-out blocks of the training labels: position error mean / median, heading error mean, zone accuracy.
+            Validation on the held-out blocks of the training labels: position error mean / median, heading error mean, zone accuracy
+            per frame; then the smoothed blocks the model is trusted by (position median, zone accuracy).
           </caption>
           <thead>
-            <tr><th>Version</th><th>Trained</th><th>Labels</th><th>Frames (train / held out)</th><th>Regression</th><th>Retrieval</th><th></th></tr>
+            <tr><th>Version</th><th>Trained</th><th>Labels</th><th>Frames (train / held out)</th><th>Regression</th><th>Retrieval</th><th>Smoothed</th><th>Trust</th><th></th></tr>
           </thead>
           <tbody>
             {rows.map((m) => (
@@ -64,6 +72,10 @@ export function ModelVersions({ storeId, admin, onChange }: { storeId: string; a
                 <td>{m.train_frames ?? "—"} / {m.val_frames ?? "—"}</td>
                 <td>{figures(m, "posenet")}</td>
                 <td>{figures(m, "knn")}</td>
+                <td>{fmtNum(m.held_out_pos_median_m, 2)} m · {fmtNum(m.held_out_zone_acc_pct, 0)} %</td>
+                <td title={m.trust_reason ?? "trusted on its held-out stretches"}>
+                  <StatusBadge status={m.trusted ? "trusted" : "provisional"} />
+                </td>
                 <td>
                   {m.active ? (
                     <StatusBadge status="active" />
