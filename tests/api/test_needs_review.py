@@ -6,29 +6,17 @@ administrator can); a session the localizer placed well is ready, with its quali
 
 from __future__ import annotations
 
-import time
-from typing import Any
-
 import numpy as np
 from fastapi.testclient import TestClient
 
 from backend.core.settings import Settings
 from tests.accounts.helpers import STORE_ID, admin_bearer, api, bearer, make_store, make_users
-from tests.support.written import write_session
+from tests.support.written import wait_status, write_session
 
 
 def _localized(settings: Settings, sid: str, n: int, unlocalized: int) -> None:
     """A written localized session of n frames whose last `unlocalized` frames were not placed."""
     write_session(settings, sid, STORE_ID, n, unlocalized=unlocalized)
-
-
-def _wait_status(client: TestClient, sid: str, headers: dict[str, str]) -> dict[str, Any]:
-    deadline = time.monotonic() + 30
-    while True:
-        s = client.get(f"/api/sessions/{sid}", headers=headers).json()
-        if s["status"] != "written" or time.monotonic() > deadline:
-            return s  # type: ignore[no-any-return]
-        time.sleep(0.1)
 
 
 def _sessions_in_analytics(client: TestClient, headers: dict[str, str]) -> int:
@@ -51,8 +39,8 @@ def test_a_session_that_does_not_look_like_the_store_waits_for_an_admin(
     with api(settings) as client:
         admin = admin_bearer(client)
         manager = bearer(client, admin, "manager")
-        good = _wait_status(client, "good-run", admin)
-        held = _wait_status(client, "wrong-store", admin)
+        good = wait_status(client, "good-run", admin)
+        held = wait_status(client, "wrong-store", admin)
 
         assert good["status"] == "ready"
         q = good["summary"]["quality"]

@@ -8,11 +8,8 @@ accuracy and median position error of the smoothed held-out blocks of its own ru
 
 from __future__ import annotations
 
-import time
 from pathlib import Path
 from typing import Any
-
-from fastapi.testclient import TestClient
 
 from backend.core.settings import Settings
 from backend.db.session import session_scope
@@ -22,7 +19,7 @@ from backend.modelversions.service import (
     register_model_version,
 )
 from tests.accounts.helpers import STORE_ID, admin_bearer, api, bearer, make_store, make_users
-from tests.support.written import write_session
+from tests.support.written import wait_status, write_session
 
 
 def _metrics(zone_acc: float, pos_median_m: float) -> dict[str, Any]:
@@ -67,15 +64,6 @@ def _active(settings: Settings) -> str | None:
         return mv.version if mv else None
 
 
-def _wait(client: TestClient, sid: str, headers: dict[str, str]) -> dict[str, Any]:
-    deadline = time.monotonic() + 30
-    while True:
-        s = client.get(f"/api/sessions/{sid}", headers=headers).json()
-        if s["status"] != "written" or time.monotonic() > deadline:
-            return s  # type: ignore[no-any-return]
-        time.sleep(0.1)
-
-
 def test_a_store_whose_only_model_is_provisional_gets_its_sessions_held_for_review(
     settings: Settings, tmp_path: Path
 ) -> None:
@@ -88,7 +76,7 @@ def test_a_store_whose_only_model_is_provisional_gets_its_sessions_held_for_revi
     with api(settings) as client:
         admin = admin_bearer(client)
         manager = bearer(client, admin, "manager")
-        s = _wait(client, "by-weak", admin)
+        s = wait_status(client, "by-weak", admin)
         assert s["status"] == "needs_review", s
         reason = s["summary"]["review_reason"]
         assert reason.startswith("the store's model is provisional"), reason
@@ -130,7 +118,7 @@ def test_a_provisional_model_never_replaces_a_trusted_one(
     write_session(settings, "by-trusted", STORE_ID, 100, model_version_id=good)
     with api(settings) as client:
         admin = admin_bearer(client)
-        s = _wait(client, "by-trusted", admin)
+        s = wait_status(client, "by-trusted", admin)
         assert s["status"] == "ready", s
         assert s["summary"]["review_reason"] is None
         listed = client.get(f"/api/stores/{STORE_ID}/models", headers=admin).json()

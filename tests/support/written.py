@@ -2,11 +2,14 @@
 
 from __future__ import annotations
 
+import time
 from datetime import UTC, datetime
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
+from fastapi.testclient import TestClient
 
 from backend.core.settings import Settings
 from backend.db.session import session_scope
@@ -75,3 +78,13 @@ def write_session(
             )
         )
     return path
+
+
+def wait_status(client: TestClient, sid: str, headers: dict[str, str]) -> dict[str, Any]:
+    """The session once the API has judged it (no longer `written`), or as it is after 30 s."""
+    deadline = time.monotonic() + 30
+    while True:
+        s = client.get(f"/api/sessions/{sid}", headers=headers).json()
+        if s["status"] != "written" or time.monotonic() > deadline:
+            return s  # type: ignore[no-any-return]
+        time.sleep(0.1)
