@@ -239,6 +239,8 @@ def test_admin_turns_and_drags_a_piece_and_switches_the_model(
         "On stretches of its mapping videos it did not train on, it finds the right zone for "
         "63 % of frames"
     )
+    page.locator("#model-versions").scroll_into_view_if_needed()
+    screenshot(page, "model-provisional")
     second.get_by_role("button", name="Activate version browser-second").click()
     expect(second).to_have_attribute("data-active", "true")
     expect(page.get_by_test_id("provisional-model")).to_have_count(0)
