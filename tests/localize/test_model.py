@@ -7,6 +7,7 @@ import math
 import numpy as np
 import torch
 
+from backend.domain.quality import model_trust
 from worker.localize.backbone import FEATURE_DIM, FeatureExtractor, load_backbone, preprocess
 from worker.localize.model import PoseZoneHead, npp_loss
 
@@ -104,6 +105,6 @@ def test_metrics_record_the_epochs_that_ran_and_whether_the_model_is_trusted(tmp
     )
     # 40 scattered frames cannot place a cart between them: the smoothed held-out blocks say
     # so, and the model is provisional (its sessions would wait for review)
-    held, trust = metrics["held_out"], metrics["trust"]
+    held, trust = metrics["held_out"], model_trust(metrics)
     assert held["frames"] > 0 and held["pos_median_m"] > 1.0, held
     assert not trust["trusted"] and "m off" in trust["reason"], trust

@@ -11,6 +11,7 @@ import click
 import numpy as np
 
 from backend.core.settings import get_settings
+from backend.domain.quality import model_trust
 from backend.domain.spec import StoreSpec
 
 
@@ -179,7 +180,7 @@ def train(
         f"zones {v['posenet']['zone_acc_pct']:.1f}%; 1-NN {v['knn']['pos_mean_m']:.2f} m; "
         f"trained in {metrics['train_seconds']:.0f} s"
     )
-    h, trust = metrics["held_out"], metrics["trust"]
+    h, trust = metrics["held_out"], model_trust(metrics)
     if h["zone_acc"] is not None:
         console.print(
             f"held-out blocks smoothed ({h['frames']} frames): zones {100 * h['zone_acc']:.1f} %, "

@@ -15,7 +15,6 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from backend.domain.quality import model_trust
 from backend.domain.spec import StoreSpec
 from worker.localize.artifact import save_artifact
 from worker.localize.backbone import (
@@ -436,7 +435,6 @@ def train_store_model(
         config["ood"] = ood.to_dict()
     metrics["calibration"] = {k: v for k, v in cal.items() if k not in ("x", "y")}
     metrics["train_seconds"] = round(time.perf_counter() - t0, 1)
-    metrics["trust"] = model_trust(metrics)
     save_artifact(out_dir, pose=pose, index=index, store=store, config=config, metrics=metrics)
     progress("done", 1.0)
     return metrics
