@@ -21,15 +21,15 @@ test: venv frontend chromium lint typecheck pytest
 runtime: $(RUNTIME_STAMP)
 $(RUNTIME_STAMP): pyproject.toml
 	test -x $(PY) || python3 -m venv .venv
-	$(PY) -m pip install -q --upgrade pip
-	# torch first, pinned to the CPU build on this disk; nothing later may replace it.
-	$(PY) -m pip install -q torch==2.13.0
-	$(PY) -m pip install -q -e .
+	# uv when it installs, pip otherwise (.ci/pyinstall says why). torch first, pinned to the
+	# CPU build on this disk; it is named again so that nothing later may replace it.
+	python3 .ci/pyinstall $(PY) torch==2.13.0
+	python3 .ci/pyinstall $(PY) torch==2.13.0 -e .
 	touch $@
 
 venv: $(STAMP)
 $(STAMP): $(RUNTIME_STAMP) pyproject.toml
-	$(PY) -m pip install -q -e ".[dev]"
+	python3 .ci/pyinstall $(PY) torch==2.13.0 -e ".[dev]"
 	touch $@
 
 frontend: frontend/dist/index.html
