@@ -52,6 +52,10 @@ BENCHES: dict[str, tuple[str, str]] = {
         "worker.throughput:bench_throughput",
         "Localize-job wall time per video minute, per stage, idle and beside a CPU hog.",
     ),
+    "job-start": (
+        "worker.jobstart:bench_jobstart",
+        "Per-job start cost: children forked from a pre-imported server vs fresh interpreters.",
+    ),
     "onboarding": (
         "worker.mapping.bench:bench_onboarding",
         "Labels from mapping videos (no poses) vs hidden ground truth.",

@@ -3,12 +3,10 @@
 from __future__ import annotations
 
 import contextlib
-import ctypes
 import dataclasses
 import json
 import logging
 import os
-import resource
 import signal
 import socket
 import subprocess
@@ -18,25 +16,15 @@ import threading
 import time
 from pathlib import Path
 
+from backend.core.faults import WORKER_PID_ENV
 from backend.core.settings import Settings
 from backend.jobs.queue import Beat, ClaimedJob, JobQueue
 from worker.child import EXIT_FAILED, EXIT_OK, EXIT_RETRY
+from worker.forkserver import ForkedChild, ForkServer, child_preexec
 from worker.threads import slot_threads, thread_env
 
 log = logging.getLogger("egocart.worker")
 REPO_ROOT = Path(__file__).resolve().parents[1]
-
-
-def _child_preexec(memory_limit_mb: int) -> None:
-    """In the child: die with the parent, and cap its address space."""
-    try:
-        libc = ctypes.CDLL("libc.so.6", use_errno=True)
-        libc.prctl(1, signal.SIGKILL)  # PR_SET_PDEATHSIG: no orphan keeps a job running
-    except OSError:
-        pass
-    limit = memory_limit_mb * 1024 * 1024
-    resource.setrlimit(resource.RLIMIT_AS, (limit, limit))
-    os.setpgrp()
 
 
 class Worker:
@@ -52,12 +40,24 @@ class Worker:
         )
         self._stop = threading.Event()
         self.jobs_done = 0
+        self._forkserver: ForkServer | None = None
 
     def stop(self) -> None:
         self._stop.set()
 
     def run(self, *, max_jobs: int | None = None, exit_when_idle: bool = False) -> None:
         """Run slots until stopped (or until idle / max_jobs, for tests and scripts)."""
+        if self.settings.job_fork_server:
+            # From this (the main) thread: the server dies with the thread that started it.
+            self._forkserver = ForkServer(self.child_env())
+        try:
+            self._run_slots(max_jobs, exit_when_idle)
+        finally:
+            if self._forkserver is not None:
+                self._forkserver.close()
+                self._forkserver = None
+
+    def _run_slots(self, max_jobs: int | None, exit_when_idle: bool) -> None:
         slots = [
             threading.Thread(
                 target=self._slot,
@@ -102,25 +102,28 @@ class Worker:
         log.info("job %s (%s) attempt %s: starting", job.id, job.kind, job.attempts)
         with tempfile.TemporaryDirectory(prefix="egocart-job-") as tmp:
             result_path = Path(tmp) / "result.txt"
-            cmd = [
-                sys.executable,
-                "-m",
-                "worker.child",
-                json.dumps(dataclasses.asdict(job)),
-                worker_id,
-                str(result_path),
-            ]
-            env = self.child_env()
-            limit_mb = self.settings.job_memory_limit_mb
-            proc = subprocess.Popen(
-                cmd,
-                env=env,
-                cwd=str(REPO_ROOT),
-                preexec_fn=lambda: _child_preexec(limit_mb),
-            )
+            args = [json.dumps(dataclasses.asdict(job)), worker_id, str(result_path)]
+            proc = self._start_child(args)
             outcome = self._supervise(proc, job, worker_id)
             message = result_path.read_text() if result_path.exists() else ""
         self._record(job, worker_id, proc.returncode, outcome, message)
+
+    def _start_child(self, args: list[str]) -> subprocess.Popen[bytes] | ForkedChild:
+        """The job's child: forked from the pre-imported server, or a fresh interpreter."""
+        env = self.child_env()
+        limit_mb = self.settings.job_memory_limit_mb
+        server = self._forkserver
+        if server is not None and server.alive():
+            try:
+                return server.spawn(args, env=env, cwd=str(REPO_ROOT), memory_limit_mb=limit_mb)
+            except OSError as exc:
+                log.warning("fork server failed (%s); starting the job's process directly", exc)
+        return subprocess.Popen(
+            [sys.executable, "-m", "worker.child", *args],
+            env=env,
+            cwd=str(REPO_ROOT),
+            preexec_fn=lambda: child_preexec(limit_mb),
+        )
 
     def child_env(self) -> dict[str, str]:
         """The job child's environment: this repo importable, threads sized for one slot."""
@@ -129,9 +132,12 @@ class Worker:
             filter(None, [str(REPO_ROOT), env.get("PYTHONPATH", "")])
         )
         env.update(thread_env(slot_threads(self.settings.worker_concurrency)))
+        env[WORKER_PID_ENV] = str(os.getpid())  # whom a crash test's fault point kills
         return env
 
-    def _supervise(self, proc: subprocess.Popen[bytes], job: ClaimedJob, worker_id: str) -> str:
+    def _supervise(
+        self, proc: subprocess.Popen[bytes] | ForkedChild, job: ClaimedJob, worker_id: str
+    ) -> str:
         deadline = time.monotonic() + self.settings.job_timeout_seconds
         beat = self.settings.job_heartbeat_seconds
         while True:
@@ -160,7 +166,7 @@ class Worker:
                 return "stopped"
 
     @staticmethod
-    def _kill(proc: subprocess.Popen[bytes]) -> None:
+    def _kill(proc: subprocess.Popen[bytes] | ForkedChild) -> None:
         with contextlib.suppress(ProcessLookupError):
             os.killpg(proc.pid, signal.SIGKILL)
         proc.wait()

@@ -10,6 +10,14 @@ import os
 import signal
 import time
 
+WORKER_PID_ENV = "EGOCART_WORKER_PID"  # set by the worker in its job children's environment
+
+
+def worker_pid() -> int:
+    """The worker running this job (a job child's parent is the worker's fork server)."""
+    raw = os.environ.get(WORKER_PID_ENV, "")
+    return int(raw) if raw.isdigit() else os.getppid()
+
 
 def crash_point(fault_at: str, point: str, *, pid: int | None = None) -> None:
     """SIGKILL `pid` (default: this process) if the configured fault point is `point`."""

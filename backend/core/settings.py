@@ -40,6 +40,9 @@ class Settings(BaseSettings):
     job_timeout_seconds: float = Field(3600.0, gt=0)
     job_memory_limit_mb: int = Field(8192, ge=256)
     job_poll_seconds: float = Field(1.0, gt=0)
+    # Job children fork from a pre-imported server (worker/forkserver.py); off: a fresh
+    # interpreter per job.
+    job_fork_server: bool = True
     # Extra job kinds, "kind=module:function,..." (tests and plugins).
     job_handlers: str = ""
 

@@ -89,3 +89,32 @@ def report_threads(ctx: JobContext) -> None:
     }
     with open(ctx.job.payload["out"], "w") as fh:
         json.dump(info, fh)
+
+
+def report_process(ctx: JobContext) -> None:
+    """Write what this job child's process looks like (parent, group, limits, environment)."""
+    import json
+    import resource
+    import sys
+
+    info = {
+        "pid": os.getpid(),
+        "ppid": os.getppid(),
+        "pgid": os.getpgid(0),
+        "rlimit_as_mb": resource.getrlimit(resource.RLIMIT_AS)[0] // (1024 * 1024),
+        "worker_pid": os.environ.get("EGOCART_WORKER_PID"),
+        "marker": os.environ.get("EGOCART_TEST_MARKER"),
+        "cwd": os.getcwd(),
+        "argv0": os.path.basename(sys.argv[0]),
+    }
+    with open(ctx.job.payload["out"], "w") as fh:
+        json.dump(info, fh)
+
+
+def die_once(ctx: JobContext) -> None:
+    """Kill its own process on the first attempt (a crash), succeed on the next."""
+    import signal
+
+    if ctx.job.attempts <= 1:
+        os.kill(os.getpid(), signal.SIGKILL)
+    _append(ctx.job.payload["log"], f"done {ctx.job.id} {ctx.job.attempts}\n")

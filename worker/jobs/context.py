@@ -2,11 +2,10 @@
 
 from __future__ import annotations
 
-import os
 import time
 from dataclasses import dataclass, field
 
-from backend.core.faults import crash_point
+from backend.core.faults import crash_point, worker_pid
 from backend.core.settings import Settings
 from backend.jobs.queue import ClaimedJob, JobQueue
 
@@ -22,7 +21,7 @@ class JobContext:
     def progress(self, percent: float, stage: str, *, force: bool = False) -> None:
         """Report progress; throttled to a few writes per second."""
         # Crash tests: the worker (our parent) dies at this stage; we die with it.
-        crash_point(self.settings.fault_at, stage, pid=os.getppid())
+        crash_point(self.settings.fault_at, stage, pid=worker_pid())
         now = time.monotonic()
         if force or now - self._last_progress >= 0.25:
             self._last_progress = now

@@ -3,13 +3,12 @@
 from __future__ import annotations
 
 import math
-import os
 from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
 
-from backend.core.faults import crash_point
+from backend.core.faults import crash_point, worker_pid
 from backend.db.session import session_scope
 from backend.domain.trajectory import assign_session, write_parquet_atomic
 from backend.modelversions.service import get_active_model_version
@@ -118,7 +117,7 @@ def run(ctx: JobContext) -> None:
         table, session_id=sid, store_id=store_id, start=start_ts, source="localized"
     )
     out = write_parquet_atomic(table, settings.trajectories_dir / f"{sid}.parquet")
-    crash_point(settings.fault_at, "written", pid=os.getppid())
+    crash_point(settings.fault_at, "written", pid=worker_pid())
     summary = {**_summary(table), **frames}
     with session_scope(url) as db:
         session = db.get(CartSession, sid)

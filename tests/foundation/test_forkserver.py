@@ -1,0 +1,82 @@
+"""Job children fork from the worker's pre-imported server: each still starts as a fresh child
+did (its own process group, the worker's environment of that moment, the memory cap, the
+worker's pid for crash tests), a child that dies is a crash that is retried, and the fresh
+interpreter per job is still there when the server is switched off."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from backend.db.migrate import upgrade
+from backend.db.session import session_scope
+from backend.jobs import queue as q
+from backend.jobs.models import Job
+from tests.conftest import REPO, make_settings, settings_env
+
+HANDLERS = "process=tests.support.jobs:report_process,die_once=tests.support.jobs:die_once"
+
+
+def _worker(env: dict[str, str]) -> subprocess.Popen[bytes]:
+    return subprocess.Popen(
+        [sys.executable, "-m", "backend.cli", "worker", "--exit-when-idle"],
+        env=env,
+        cwd=REPO,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
+
+
+@pytest.mark.parametrize("fork_server", [True, False], ids=["forked", "fresh-interpreter"])
+def test_a_job_child_starts_as_a_fresh_one_did(tmp_path: Path, fork_server: bool) -> None:
+    s = make_settings(tmp_path / "data", job_handlers=HANDLERS)
+    upgrade(s.sqlalchemy_url)
+    outs = [tmp_path / f"job{i}.json" for i in range(2)]
+    with session_scope(s.sqlalchemy_url) as db:
+        for out in outs:
+            q.enqueue(db, kind="process", payload={"out": str(out)})
+    env = settings_env(s)
+    env["EGOCART_JOB_FORK_SERVER"] = "1" if fork_server else "0"
+    env["EGOCART_JOB_MEMORY_LIMIT_MB"] = "3000"
+    env["EGOCART_TEST_MARKER"] = "from-the-worker"
+    worker = _worker(env)
+    _, err = worker.communicate(timeout=300)
+    assert worker.returncode == 0, err.decode()[-2000:]
+    infos = [json.loads(out.read_text()) for out in outs]
+    assert len({i["pid"] for i in infos}) == 2, "one process per job"
+    for info in infos:
+        assert info["pgid"] == info["pid"], "a job child leads its own process group"
+        assert info["rlimit_as_mb"] == 3000
+        assert info["worker_pid"] == str(worker.pid)
+        assert info["marker"] == "from-the-worker"
+        assert Path(info["cwd"]) == REPO
+        assert info["argv0"] == "child.py"
+        if fork_server:
+            assert info["ppid"] != worker.pid, "forked by the server, not started by the worker"
+        else:
+            assert info["ppid"] == worker.pid
+    if fork_server:
+        assert infos[0]["ppid"] == infos[1]["ppid"], "both forked by the one server"
+    with session_scope(s.sqlalchemy_url) as db:
+        assert {j.state for j in db.query(Job).all()} == {"succeeded"}
+
+
+def test_a_forked_child_that_dies_is_a_crash_and_is_retried(tmp_path: Path) -> None:
+    s = make_settings(tmp_path / "data", job_handlers=HANDLERS, job_backoff_seconds=0.0)
+    upgrade(s.sqlalchemy_url)
+    log = tmp_path / "runs.log"
+    with session_scope(s.sqlalchemy_url) as db:
+        jid = q.enqueue(db, kind="die_once", payload={"log": str(log)}).id
+    worker = _worker(settings_env(s))
+    _, err = worker.communicate(timeout=300)
+    assert worker.returncode == 0, err.decode()[-2000:]
+    with session_scope(s.sqlalchemy_url) as db:
+        job = db.get(Job, jid)
+        assert job is not None
+        assert (job.state, job.attempts) == ("succeeded", 2)
+    assert log.read_text().split() == ["done", str(jid), "2"]
+    assert "(exit -9)" in err.decode(), "the worker saw the crash"
