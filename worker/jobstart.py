@@ -10,6 +10,7 @@ anything. The figure to read is the ratio in the same run.
 
 from __future__ import annotations
 
+import json
 import os
 import statistics
 import subprocess
@@ -84,7 +85,8 @@ def _drain(root: Path, jobs: int, fork_server: str) -> dict[str, float]:
 @click.option("--jobs", default=20, show_default=True, help="Jobs per worker run.")
 @click.option("--rounds", default=2, show_default=True, help="Runs per mode and condition.")
 @click.option("--hog/--no-hog", default=True, show_default=True, help="Also run beside a CPU hog.")
-def bench_jobstart(jobs: int, rounds: int, hog: bool) -> None:
+@click.option("--json", "json_out", type=click.Path(path_type=Path, dir_okay=False))
+def bench_jobstart(jobs: int, rounds: int, hog: bool, json_out: Path | None) -> None:
     """Per-job start cost: children forked from the pre-imported server vs fresh interpreters."""
     from rich.console import Console
     from rich.table import Table
@@ -131,7 +133,7 @@ def bench_jobstart(jobs: int, rounds: int, hog: bool) -> None:
         for mode in MODES:
             rs = results[(cond, mode)]
             med = statistics.median(x["median_s"] for x in rs)
-            summary[f"{cond}/{mode}"] = med
+            summary[f"{cond}/{mode}"] = {"median_s": med, "runs": rs, "ratio": med / base}
             table.add_row(
                 cond,
                 mode,
@@ -141,5 +143,7 @@ def bench_jobstart(jobs: int, rounds: int, hog: bool) -> None:
                 f"{med / base:.2f}x",
             )
     console.print(table)
+    if json_out is not None:
+        json_out.write_text(json.dumps(summary, indent=2))
     with open("/proc/loadavg") as fh:
         console.print(f"load average at the end: {fh.read().split()[0]}")

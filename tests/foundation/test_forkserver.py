@@ -80,3 +80,27 @@ def test_a_forked_child_that_dies_is_a_crash_and_is_retried(tmp_path: Path) -> N
         assert (job.state, job.attempts) == ("succeeded", 2)
     assert log.read_text().split() == ["done", str(jid), "2"]
     assert "(exit -9)" in err.decode(), "the worker saw the crash"
+
+
+def test_the_job_start_bench_times_both_ways_in_one_run(tmp_path: Path) -> None:
+    out = tmp_path / "jobstart.json"
+    proc = subprocess.run(
+        [
+            *(sys.executable, "-m", "backend.cli", "bench", "job-start"),
+            *("--jobs", "3", "--rounds", "1", "--no-hog", "--json", str(out)),
+        ],
+        cwd=REPO,
+        env={**settings_env(make_settings(tmp_path / "unused")), "COLUMNS": "160"},
+        capture_output=True,
+        text=True,
+        timeout=300,
+    )
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    assert "forked" in proc.stdout and "fresh" in proc.stdout
+    res = json.loads(out.read_text())
+    assert set(res) == {"idle/forked", "idle/fresh interpreter"}
+    assert res["idle/fresh interpreter"]["ratio"] == 1.0
+    for row in res.values():
+        assert len(row["runs"]) == 1 and row["median_s"] > 0
+    # forking from the pre-imported server skips the interpreter start and the imports
+    assert res["idle/forked"]["median_s"] < res["idle/fresh interpreter"]["median_s"]
