@@ -22,6 +22,7 @@ a signal). The server exits when the worker closes its request pipe, or dies wit
 
 from __future__ import annotations
 
+import atexit
 import contextlib
 import ctypes
 import importlib
@@ -108,7 +109,11 @@ def _fork(req: dict[str, Any], req_fd: int, rep_fd: int) -> int:
     except BaseException:
         traceback.print_exc()
     finally:
-        with contextlib.suppress(Exception):
+        # What a fresh interpreter does at exit, for what the job registered (atexit hooks,
+        # weakref finalizers such as an unclosed TemporaryDirectory's), then flush.
+        with contextlib.suppress(BaseException):
+            atexit._run_exitfuncs()
+        with contextlib.suppress(BaseException):
             sys.stdout.flush()
             sys.stderr.flush()
         os._exit(code)

@@ -18,7 +18,10 @@ from backend.jobs import queue as q
 from backend.jobs.models import Job
 from tests.conftest import REPO, make_settings, settings_env
 
-HANDLERS = "process=tests.support.jobs:report_process,die_once=tests.support.jobs:die_once"
+HANDLERS = ",".join(
+    f"{name}=tests.support.jobs:{name}"
+    for name in ("report_process", "die_once", "leave_a_temp_dir")
+)
 
 
 def _worker(env: dict[str, str]) -> subprocess.Popen[bytes]:
@@ -38,7 +41,7 @@ def test_a_job_child_starts_as_a_fresh_one_did(tmp_path: Path, fork_server: bool
     outs = [tmp_path / f"job{i}.json" for i in range(2)]
     with session_scope(s.sqlalchemy_url) as db:
         for out in outs:
-            q.enqueue(db, kind="process", payload={"out": str(out)})
+            q.enqueue(db, kind="report_process", payload={"out": str(out)})
     env = settings_env(s)
     env["EGOCART_JOB_FORK_SERVER"] = "1" if fork_server else "0"
     env["EGOCART_JOB_MEMORY_LIMIT_MB"] = "3000"
@@ -80,6 +83,25 @@ def test_a_forked_child_that_dies_is_a_crash_and_is_retried(tmp_path: Path) -> N
         assert (job.state, job.attempts) == ("succeeded", 2)
     assert log.read_text().split() == ["done", str(jid), "2"]
     assert "(exit -9)" in err.decode(), "the worker saw the crash"
+
+
+@pytest.mark.parametrize("fork_server", [True, False], ids=["forked", "fresh-interpreter"])
+def test_what_a_job_leaves_for_interpreter_exit_is_cleaned_up(
+    tmp_path: Path, fork_server: bool
+) -> None:
+    s = make_settings(tmp_path / "data", job_handlers=HANDLERS)
+    upgrade(s.sqlalchemy_url)
+    log = tmp_path / "left.log"
+    with session_scope(s.sqlalchemy_url) as db:
+        q.enqueue(db, kind="leave_a_temp_dir", payload={"log": str(log)})
+    env = settings_env(s)
+    env["EGOCART_JOB_FORK_SERVER"] = "1" if fork_server else "0"
+    worker = _worker(env)
+    _, err = worker.communicate(timeout=300)
+    assert worker.returncode == 0, err.decode()[-2000:]
+    left = Path(log.read_text().strip())
+    assert left.name.startswith("egocart-left-")
+    assert not left.exists(), "the job's unclosed TemporaryDirectory was not removed at exit"
 
 
 def test_the_job_start_bench_times_both_ways_in_one_run(tmp_path: Path) -> None:

@@ -118,3 +118,15 @@ def die_once(ctx: JobContext) -> None:
     if ctx.job.attempts <= 1:
         os.kill(os.getpid(), signal.SIGKILL)
     _append(ctx.job.payload["log"], f"done {ctx.job.id} {ctx.job.attempts}\n")
+
+
+_KEPT: list[object] = []
+
+
+def leave_a_temp_dir(ctx: JobContext) -> None:
+    """Create a TemporaryDirectory and never close it: interpreter exit must remove it."""
+    import tempfile
+
+    tmp = tempfile.TemporaryDirectory(prefix="egocart-left-")
+    _append(ctx.job.payload["log"], f"{tmp.name}\n")
+    _KEPT.append(tmp)  # alive until the process exits
