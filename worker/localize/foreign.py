@@ -42,18 +42,29 @@ def other_layout_store(own_layout: str | None = None) -> StoreSpec:
 
 
 def other_layout_frames(
-    n: int, width: int, height: int, seed: int = 0, own_layout: str | None = None
+    n: int,
+    width: int,
+    height: int,
+    seed: int = 0,
+    own_layout: str | None = None,
+    layout: str | None = None,
+    layout_seed: int = 0,
 ) -> list[np.ndarray]:
     """n RGB frames of a cart driving the other layout's mapping tour (every aisle, 1 m/s at
-    3 fps), starting `seed` frames in so different seeds see different stretches."""
+    3 fps), starting `seed` frames in so different seeds see different stretches. `layout`
+    (with `layout_seed`, e.g. "random") names the layout instead of the bench's other one."""
+    from worker.sim.layouts import build_layout, params_for
     from worker.sim.render import Renderer
     from worker.sim.routes import tours_for
 
-    name = other_layout_name(own_layout)
-    spec = other_layout_store(own_layout)
+    if layout is None:
+        name, spec = other_layout_name(own_layout), other_layout_store(own_layout)
+    else:
+        name = layout
+        spec, _ = build_layout(params_for(layout, layout_seed), slug=f"other-{layout}")
     r = Renderer(spec, width=width, height=height, seed=seed)
     pts: list[np.ndarray] = []
-    for leg in tours_for(name)(0, 0.0, "full", False):
+    for leg in tours_for(name, layout_seed)(0, 0.0, "full", False):
         way = np.asarray(leg, np.float64)
         for a, b in itertools.pairwise(way):
             k = max(1, int(np.linalg.norm(b - a) / (1.0 / 3.0)))

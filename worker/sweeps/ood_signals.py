@@ -144,6 +144,52 @@ def path_factor(model_dir: str, val_dir: str, foreign: str, videos: int, frames:
         )
 
 
+@click.command()
+@click.option("--model", "model_dir", required=True)
+@click.option("--val", "val_dir", required=True, help="Validation sessions (demo-store sessions).")
+@click.option("--layout-seeds", default="1,2,3,4", show_default=True)
+@click.option("--frames", default=150, show_default=True)
+def video_signals(model_dir: str, val_dir: str, layout_seeds: str, frames: int) -> None:
+    """Whole-video statistics on the store's own validation sessions vs videos of random layouts
+    (`--layout random --seed N`: plans the bench never renders): the path consistency ratio,
+    how far the heads disagree, how far the smoothed track lies from each head, and how often
+    the best retrieval match lies near the smoothed track."""
+
+    from worker.localize.evidence import running_median
+    from worker.localize.foreign import other_layout_frames
+    from worker.localize.pipeline import get_localizer
+    from worker.localize.video import decode_sampled
+
+    loc = get_localizer(Path(model_dir))
+    qs = loc.art.ood.stats.get("path_consistency_q10_50_90")
+    med = qs[1] if qs else float("nan")
+    h, w = loc.art.input_hw
+    print(f"block median path consistency {med:.3f}; soft sim {loc.art.ood.sim_soft:.3f}")
+    header = "video                 frames  path/med  sim q50  heads m  track-PN m  track-1NN m  1NN<1.5m"
+    print(header)
+
+    def row(name: str, fr: list[np.ndarray]) -> None:
+        _, obs, _ = loc.observations(loc.features(fr))
+        tr = loc.smooth(obs, 1 / 3.0, judge_video=False)
+        keep = tr.zone_id >= 0
+        ratio = loc.path_consistency(tr, keep) / med
+        heads = np.linalg.norm(obs.reg_xy - obs.cand_xy[:, 0], axis=1)
+        t_pn = np.linalg.norm(tr.xy - obs.reg_xy, axis=1)
+        t_nn = np.linalg.norm(tr.xy - obs.cand_xy[:, 0], axis=1)
+        ws = running_median(obs.cand_sim[:, 0])
+        print(
+            f"{name:<22}{len(fr):>6}  {ratio:>8.2f}  {np.median(ws):>7.3f}  "
+            f"{np.median(heads):>7.2f}  {np.median(t_pn):>10.2f}  {np.median(t_nn):>11.2f}  "
+            f"{100 * np.mean(t_nn < 1.5):>7.0f}%"
+        )
+
+    for v in sorted(Path(val_dir, "sessions").glob("*/video.mp4")):
+        row(f"own {v.parent.name}", list(decode_sampled(v, 3.0, loc.art.input_hw).frames))
+    for s in (int(x) for x in layout_seeds.split(",") if x.strip()):
+        fr = other_layout_frames(frames, w, h, seed=s * 50, layout="random", layout_seed=s)
+        row(f"random layout {s}", fr)
+
+
 @click.group()
 def cli() -> None:
     """OOD diagnostics."""
@@ -152,6 +198,7 @@ def cli() -> None:
 cli.add_command(main, "similarity")
 cli.add_command(consistency, "consistency")
 cli.add_command(path_factor, "path-factor")
+cli.add_command(video_signals, "video-signals")
 
 
 if __name__ == "__main__":
