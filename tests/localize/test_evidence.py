@@ -60,3 +60,34 @@ def test_a_video_less_like_the_store_than_its_own_frames_gets_no_benefit_of_the_
     session = np.clip(rng.normal(0.85, 0.05, 90), 0, 1)
     session[10:14] = ood.sim_soft - 0.02
     assert not ood.flags(session, None).any()
+
+
+def test_the_heads_ceiling_comes_from_the_stores_own_held_out_frames() -> None:
+    from worker.localize.evidence import HEADS_FACTOR, HEADS_MIN_FRAMES
+
+    rng = np.random.default_rng(3)
+    n = 1200
+    disagree = rng.gamma(2.0, 1.0, n)  # metres, median about 1.7
+    ood = fit_ood(np.clip(rng.normal(0.85, 0.04, n), 0, 1), disagree, np.arange(n) // 30)
+    ceiling = ood.heads_max()
+    assert ceiling is not None
+    assert ceiling == HEADS_FACTOR * ood.stats["disagree_q50"]
+    assert 1.0 < ood.stats["disagree_q50"] < 2.5
+    # too few recorded frames, or none recorded: no whole-video heads test
+    few = fit_ood(np.full(300, 0.85), disagree[:300], np.arange(300) // 30)
+    assert few.stats["frames"] < HEADS_MIN_FRAMES and few.heads_max() is None
+    assert fit_ood(np.full(n, 0.85), None, np.arange(n) // 30).heads_max() is None
+
+
+def test_a_stored_path_floor_follows_todays_factor() -> None:
+    from worker.localize.evidence import PATH_FACTOR, OodModel
+
+    d = {
+        "sim_floor": 0.6,
+        "sim_soft": 0.7,
+        "disagree_max": 20.0,
+        "path_min": 0.8 * 0.4,  # written by a model trained with the former factor
+        "stats": {"path_consistency_q10_50_90": [0.3, 0.4, 0.45]},
+    }
+    assert OodModel.from_dict(d).path_min == PATH_FACTOR * 0.4
+    assert OodModel.from_dict({**d, "path_min": None}).path_min is None, "the test stays off"

@@ -158,6 +158,43 @@ def test_a_video_that_does_not_follow_a_path_through_the_store_is_unlocalized_as
     assert un.mean() < 0.01
 
 
+def test_a_video_whose_heads_disagree_more_than_the_stores_own_frames_is_unlocalized(
+    tiny: tuple[Path, Path],
+) -> None:
+    """The whole-video heads test: the store's own session passes a ceiling above its median
+    heads' disagreement and is unlocalized as a whole under one below it (the tiny model has
+    too few held-out frames for the test, so the recorded median is set here)."""
+    from dataclasses import replace
+
+    from worker.localize.evidence import HEADS_FACTOR
+    from worker.localize.pipeline import get_localizer
+    from worker.localize.video import decode_sampled
+
+    store, model = tiny
+    loc = get_localizer(model)
+    assert loc.art.ood.heads_max() is None, "the tiny model should have the test off"
+    frames = list(decode_sampled(_session_video(store), 3.0, loc.art.input_hw).frames[:150])
+    _, obs, _ = loc.observations(loc.features(frames))
+
+    def judged(q50: float) -> tuple[float, np.ndarray]:
+        saved = loc.art.ood
+        stats = {**saved.stats, "frames": 5000, "disagree_q50": q50}
+        loc.art.ood = replace(saved, path_min=None, stats=stats)
+        try:
+            track = loc.smooth(obs, 1 / 3)
+        finally:
+            loc.art.ood = saved
+        assert track.heads_disagreement is not None
+        return track.heads_disagreement, unlocalized_mask(track.zone_id, track.position_sigma_m)
+
+    median, un = judged(1e6)
+    assert median > 0 and un.mean() < 0.01
+    _, un = judged(2.0 * median / HEADS_FACTOR)
+    assert un.mean() < 0.01
+    _, un = judged(0.5 * median / HEADS_FACTOR)
+    assert un.all()
+
+
 def test_a_model_trained_before_the_evidence_was_recorded_still_loads(
     tiny: tuple[Path, Path], tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:

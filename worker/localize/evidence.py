@@ -50,11 +50,24 @@ BRIDGE_SECONDS = 2.0
 # model's prediction explains a frame than a uniform guess), divided by log(number of states).
 # Its floor is the store's own: PATH_FACTOR times the median over the validation blocks
 # (recorded at training, OodModel.path_min); models without the record skip this test. Chosen on
-# validation data only (`python -m worker.sweeps.ood_signals path-factor`: the small egocart
-# store's validation sessions gt-7-100..102 at 1.14-1.27 times the block median, 90-frame videos
-# of the lshape layout at 0.13-0.68; 0.8 flags all 8 of those and none of the 3 sessions).
-PATH_FACTOR = 0.8
+# validation data only. First 0.8 (`python -m worker.sweeps.ood_signals path-factor`: the small
+# egocart store's validation sessions at 1.14-1.27 times the block median, 90-frame lshape
+# videos at 0.13-0.68); then 0.5 once the heads test below catches what it let through
+# (`... video-signals`, 2026-12-19): own validation sessions of the lshape (seed 0) and egocart
+# (seed 7) demo stores at 0.79-1.15, one of them under 0.8; random-layout videos at 0.15-0.77.
+PATH_FACTOR = 0.5
 PATH_MIN_BLOCKS = 8  # fewer validation blocks give no reliable floor: the test is off
+# The video as a whole must also let the two heads agree about as well as the store's own frames
+# do: the median over its localized frames of the windowed PoseNet-to-retrieval distance may be
+# at most HEADS_FACTOR times the median the store's own held-out frames gave at training
+# (OodModel.stats["disagree_q50"]; models without it skip this test). A video of another store
+# built from the same shelf modules has typical similarities and a path that may look driveable,
+# but each head answers something else. Chosen on validation data only (`python -m
+# worker.sweeps.ood_signals video-signals`, 2026-12-19, docs/trust.md): own validation sessions
+# of the lshape (seed 0) and egocart (seed 7) demo stores at 0.46-0.79 times that median, 12
+# videos of random layouts (plans the bench never renders) at 1.60-2.60; 1.1 lies between.
+HEADS_FACTOR = 1.1
+HEADS_MIN_FRAMES = 1000  # fewer recorded held-out frames give no reliable median: the test is off
 CONSISTENCY_MIN_FRAMES = 30  # shorter videos are judged by their frames' similarity only
 
 
@@ -97,7 +110,20 @@ class OodModel:
 
     @classmethod
     def from_dict(cls, d: dict[str, Any]) -> OodModel:
-        return cls(**d)
+        ood = cls(**d)
+        # The floor is today's PATH_FACTOR times the recorded block median, so a change of the
+        # factor applies to models trained before it too (the stored path_min used the old one).
+        qs = ood.stats.get("path_consistency_q10_50_90")
+        if ood.path_min is not None and qs:
+            ood.path_min = float(PATH_FACTOR * qs[1])
+        return ood
+
+    def heads_max(self) -> float | None:
+        """Whole-video ceiling on the heads' median disagreement (m), None when not recorded."""
+        q50 = self.stats.get("disagree_q50")
+        if q50 is None or int(self.stats.get("frames", 0)) < HEADS_MIN_FRAMES:
+            return None
+        return float(HEADS_FACTOR * q50)
 
     def flags(self, sim: np.ndarray, disagree: np.ndarray | None) -> np.ndarray:
         """True for frames that do not look like this store.

@@ -19,6 +19,7 @@ from worker.localize.evidence import (
     frame_evidence,
     long_runs,
     path_consistency,
+    running_median,
 )
 from worker.localize.geometry import StoreGrid, rasterize, zone_of_points
 from worker.localize.model import PosePredictions
@@ -100,7 +101,9 @@ class Localizer:
         With judge_video (a whole video; not for short validation blocks), a video of at least
         CONSISTENCY_MIN_FRAMES localized frames whose track consistency is below the store's own
         floor (OodModel.path_min, recorded at training) does not follow a path through this
-        store: all its frames are written unlocalized."""
+        store, and one whose heads disagree (median) more than the store's own frames allow
+        (OodModel.heads_max) does not look like this store to both heads: either way all its
+        frames are written unlocalized."""
         n = len(obs.reg_xy)
         flags = self.out_of_store(obs)
         bridge = max(1, round(BRIDGE_SECONDS / max(dt, 1e-6)))
@@ -129,7 +132,13 @@ class Localizer:
         if judge_video and int((~cut).sum()) >= CONSISTENCY_MIN_FRAMES:
             track.path_consistency = self.path_consistency(track, ~cut)
             floor = self.art.ood.path_min
-            if floor is not None and track.path_consistency < floor:
+            _, dis = frame_evidence(obs.reg_xy, obs.cand_xy, obs.cand_sim)
+            wd = running_median(dis, self.art.ood.window)
+            track.heads_disagreement = float(np.median(wd[~cut]))
+            ceiling = self.art.ood.heads_max()
+            if (floor is not None and track.path_consistency < floor) or (
+                ceiling is not None and track.heads_disagreement > ceiling
+            ):
                 cut = np.ones(n, bool)
         track.out_of_store = flags | cut
         self._hold_unlocalized(track, cut)

@@ -120,6 +120,8 @@ class SmoothedTrack:
     out_of_store: np.ndarray | None = None
     # the whole video's normalized track consistency (evidence.path_consistency), when judged
     path_consistency: float | None = None
+    # the whole video's median windowed heads' disagreement (m), when judged
+    heads_disagreement: float | None = None
 
 
 class SequenceSmoother:

@@ -165,7 +165,12 @@ def video_signals(model_dir: str, val_dir: str, layout_seeds: str, frames: int) 
     med = qs[1] if qs else float("nan")
     h, w = loc.art.input_hw
     print(f"block median path consistency {med:.3f}; soft sim {loc.art.ood.sim_soft:.3f}")
-    header = "video                 frames  path/med  sim q50  heads m  track-PN m  track-1NN m  1NN<1.5m"
+    q50 = float(loc.art.ood.stats.get("disagree_q50", float("nan")))
+    print(f"own held-out frames' median heads disagreement (disagree_q50) {q50:.2f} m")
+    header = (
+        "video                 frames  path/med  sim q50  heads m  heads/q50  track-PN m"
+        "  track-1NN m  1NN<1.5m"
+    )
     print(header)
 
     def row(name: str, fr: list[np.ndarray]) -> None:
@@ -173,13 +178,15 @@ def video_signals(model_dir: str, val_dir: str, layout_seeds: str, frames: int) 
         tr = loc.smooth(obs, 1 / 3.0, judge_video=False)
         keep = tr.zone_id >= 0
         ratio = loc.path_consistency(tr, keep) / med
-        heads = np.linalg.norm(obs.reg_xy - obs.cand_xy[:, 0], axis=1)
+        # as Localizer.smooth judges a video: the median of the windowed distance
+        heads = running_median(np.linalg.norm(obs.reg_xy - obs.cand_xy[:, 0], axis=1))
         t_pn = np.linalg.norm(tr.xy - obs.reg_xy, axis=1)
         t_nn = np.linalg.norm(tr.xy - obs.cand_xy[:, 0], axis=1)
         ws = running_median(obs.cand_sim[:, 0])
         print(
             f"{name:<22}{len(fr):>6}  {ratio:>8.2f}  {np.median(ws):>7.3f}  "
-            f"{np.median(heads):>7.2f}  {np.median(t_pn):>10.2f}  {np.median(t_nn):>11.2f}  "
+            f"{np.median(heads):>7.2f}  {np.median(heads) / q50:>9.2f}  {np.median(t_pn):>10.2f}  "
+            f"{np.median(t_nn):>11.2f}  "
             f"{100 * np.mean(t_nn < 1.5):>7.0f}%"
         )
 
