@@ -130,7 +130,8 @@ def serve(req_fd: int, rep_fd: int, preload: tuple[str, ...] = PRELOAD) -> None:
     open_ = True
     while open_ or children:
         if open_:
-            ready, _, _ = select.select([req_fd], [], [], 0.02)
+            # with no child to reap, wait for the next request without waking up
+            ready, _, _ = select.select([req_fd], [], [], 0.02 if children else None)
             if ready:
                 chunk = os.read(req_fd, 65536)
                 if not chunk:

@@ -20,11 +20,10 @@ from backend.core.faults import WORKER_PID_ENV
 from backend.core.settings import Settings
 from backend.jobs.queue import Beat, ClaimedJob, JobQueue
 from worker.child import EXIT_FAILED, EXIT_OK, EXIT_RETRY
-from worker.forkserver import ForkedChild, ForkServer, child_preexec
+from worker.forkserver import REPO_ROOT, ForkedChild, ForkServer, child_preexec
 from worker.threads import slot_threads, thread_env
 
 log = logging.getLogger("egocart.worker")
-REPO_ROOT = Path(__file__).resolve().parents[1]
 
 
 class Worker:

@@ -105,7 +105,12 @@ class Localizer:
         (OodModel.heads_max) does not look like this store to both heads: either way all its
         frames are written unlocalized."""
         n = len(obs.reg_xy)
-        flags = self.out_of_store(obs)
+        # the per-frame evidence, once: the frame flags and the whole-video heads test read it
+        if n:
+            sim, dis = frame_evidence(obs.reg_xy, obs.cand_xy, obs.cand_sim)
+            flags = self.art.ood.flags(sim, dis)
+        else:
+            dis, flags = np.zeros(0), np.zeros(0, bool)
         bridge = max(1, round(BRIDGE_SECONDS / max(dt, 1e-6)))
         cut = long_runs(flags, bridge + 1)
         short = flags & ~cut
@@ -132,7 +137,6 @@ class Localizer:
         if judge_video and int((~cut).sum()) >= CONSISTENCY_MIN_FRAMES:
             track.path_consistency = self.path_consistency(track, ~cut)
             floor = self.art.ood.path_min
-            _, dis = frame_evidence(obs.reg_xy, obs.cand_xy, obs.cand_sim)
             wd = running_median(dis, self.art.ood.window)
             track.heads_disagreement = float(np.median(wd[~cut]))
             ceiling = self.art.ood.heads_max()
