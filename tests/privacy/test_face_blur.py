@@ -59,3 +59,27 @@ def test_faces_in_hd_frames_are_found_at_the_working_resolution(size: tuple[int,
     assert n == len(boxes) and detect_faces(out) == []
     small = cv2.resize(out, (320, round(320 * size[1] / size[0])), interpolation=cv2.INTER_AREA)
     assert detect_faces(small) == [], "nor on the playback-sized copy"
+
+
+@pytest.mark.parametrize("angle", [-30, 0, 30])
+@pytest.mark.parametrize("scale", [0.2, 0.5, 1.2])
+def test_small_near_and_tilted_faces_are_blurred(scale: float, angle: int) -> None:
+    """A shopper's face 24 px wide in a playback frame, or filling it, or a tilted head: each is
+    covered (the Haar cascades used before missed faces under 33 px and tilted ones)."""
+    img = face_image(scale)
+    rot = cv2.getRotationMatrix2D((160, 120), angle, 1.0)
+    img = cv2.warpAffine(img, rot, (320, 240), borderMode=cv2.BORDER_REPLICATE)
+    out, n = blur_faces(img)
+    assert n >= 1
+    # the drawn face's eyes and mouth (the centre of the ellipse) are filled with one colour
+    half = max(4, int(25 * scale))
+    centre = out[120 - half : 120 + half, 160 - half : 160 + half].reshape(-1, 3).astype(float)
+    assert centre.std(axis=0).max() < 1.0
+    assert detect_faces(out) == []
+
+
+def test_a_frame_without_a_face_is_left_alone() -> None:
+    img = np.full((240, 320, 3), (90, 110, 130), np.uint8)
+    cv2.rectangle(img, (40, 40), (280, 200), (30, 60, 160), -1)  # a shelf-coloured block
+    out, n = blur_faces(img)
+    assert n == 0 and np.array_equal(out, img)

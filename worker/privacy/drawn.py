@@ -1,5 +1,5 @@
-"""A drawn face that OpenCV's frontal-face cascades detect (no photos of people in the repo);
-the privacy tests and `python -m worker.sweeps.face_detector` use it."""
+"""A drawn face that face detectors find (no photos of people in the repo); the privacy tests
+and `python -m worker.sweeps.face_detector` use it."""
 
 from __future__ import annotations
 

@@ -1,80 +1,35 @@
-"""Blur shoppers' faces in every frame the product shows (Haar cascades shipped in cv2.data)."""
+"""Blur shoppers' faces in every frame the product shows (MediaPipe's BlazeFace detectors)."""
 
 from __future__ import annotations
 
 from functools import lru_cache
-from pathlib import Path
 
-import cv2
 import numpy as np
 
-# alt2 rather than "default" for frontal faces: on the drawn faces it finds 36 of 36 where default
-# found 28 at a larger working size (python -m worker.sweeps.face_detector, docs/throughput.md).
-CASCADES = ("haarcascade_frontalface_alt2.xml", "haarcascade_profileface.xml")
+from worker.privacy.blazeface import FULL_RANGE, SHORT_RANGE, Detector
+
+# Both of MediaPipe's BlazeFace models, every box of either kept, at a face score of at least
+# 0.3 (MediaPipe's own default is 0.5). Chosen by `python -m worker.sweeps.face_detector` on the
+# drawn faces of worker.privacy.drawn and on real faces pasted into demo-store frames (924
+# pastes of 7 faces at 16-200 px wide, turned, mirrored and dimmed; docs/throughput.md): it
+# covers 89 % of the real faces (100 % from 48 px wide, the Haar cascades used before: 39 %,
+# at most 61 % at any size) and all 36 drawn ones, in about a sixth of the cascades' time. The
+# price of the low threshold is a few blurred patches on shelves (13 boxes on 40 store frames),
+# which the product can afford; a missed face it cannot. Each model sees a letterboxed copy of
+# the frame at its own input size (192 and 128 px), so the work per frame is bounded whatever
+# the video's resolution, and the boxes come back in the frame's pixels.
+MODELS = (FULL_RANGE, SHORT_RANGE)
+THRESHOLD = 0.3
 
 
 @lru_cache(maxsize=1)
-def _detectors() -> tuple[cv2.CascadeClassifier, ...]:
-    out = []
-    for name in CASCADES:
-        path = Path(cv2.data.haarcascades) / name  # type: ignore[attr-defined]
-        det = cv2.CascadeClassifier(str(path))
-        if det.empty():
-            raise RuntimeError(f"face detector {path} could not be loaded")
-        out.append(det)
-    return tuple(out)
+def _detectors() -> tuple[Detector, ...]:
+    return tuple(Detector(m) for m in MODELS)
 
 
-# The detectors run on a copy at most this wide, whatever the frame's size; boxes are scaled back
-# to the frame. The playback frames are 320 px wide, so this is 0.6x of them. Chosen by
-# `python -m worker.sweeps.face_detector` on the drawn faces of worker.privacy.drawn (12 sizes x
-# 3 positions) and demo-store frames: alt2 at 192 px finds all 36 drawn faces (the former
-# default cascade at 256 px found 28) in about a third of the former time per frame, with no
-# false detection on store frames. The cost: the smallest face either cascade can see (its 20 px
-# window / 0.6) is about 33 px in a 320 px frame, where the former profile pass saw 25 px.
-WORK_WIDTH = 192
-MIN_NEIGHBORS = 3
-
-
-def detect_faces(bgr: np.ndarray, work_width: int = WORK_WIDTH) -> list[tuple[int, int, int, int]]:
-    """Face boxes (x, y, w, h) in `bgr`'s pixels, frontal and profile, both facing directions."""
-    gray = cv2.cvtColor(bgr, cv2.COLOR_BGR2GRAY)
-    h0, w0 = gray.shape
-    scale = 1.0
-    if w0 > work_width:
-        scale = work_width / w0
-        gray = cv2.resize(
-            gray, (work_width, max(1, round(h0 * scale))), interpolation=cv2.INTER_AREA
-        )
-    gray = cv2.equalizeHist(gray)
-    h, w = gray.shape
-    min_side = max(12, min(h, w) // 20)
-    found: list[tuple[int, int, int, int]] = []
-    for i, det in enumerate(_detectors()):
-        hits = det.detectMultiScale(
-            gray, scaleFactor=1.1, minNeighbors=MIN_NEIGHBORS, minSize=(min_side, min_side)
-        )
-        found += [tuple(map(int, b)) for b in hits]  # type: ignore[misc]
-        if i == 1:  # profiles looking the other way
-            flipped = det.detectMultiScale(
-                cv2.flip(gray, 1),
-                scaleFactor=1.1,
-                minNeighbors=MIN_NEIGHBORS,
-                minSize=(min_side, min_side),
-            )
-            found += [(w - int(x) - int(bw), int(y), int(bw), int(bh)) for x, y, bw, bh in flipped]
-    if scale == 1.0:
-        return found
-    inv = 1.0 / scale
-    return [
-        (
-            int(np.floor(x * inv)),
-            int(np.floor(y * inv)),
-            min(w0, int(np.ceil(bw * inv))),
-            min(h0, int(np.ceil(bh * inv))),
-        )
-        for x, y, bw, bh in found
-    ]
+def detect_faces(bgr: np.ndarray, threshold: float = THRESHOLD) -> list[tuple[int, int, int, int]]:
+    """Face boxes (x, y, w, h) in `bgr`'s pixels, from every model."""
+    return [box[:4] for det in _detectors() for box in det.detect(bgr, threshold)]
 
 
 def _grow_and_merge(
