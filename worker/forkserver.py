@@ -11,8 +11,11 @@ limit, the environment and working directory the worker sent with the job, and
 cancel, SIGKILL of its process group); the server reaps it and reports its exit status.
 
 The server is single-threaded (it forks; a forking process must not have other threads that
-could hold a lock) and imports nothing that starts threads or reads the thread settings: no
-numpy, no torch, no OpenCV. Those stay in the job, after `apply_thread_limits`.
+could hold a lock). At start it imports only the light modules every job needs. The first time
+a localize job comes it also imports numpy, OpenCV, torch and the localize pipeline (5-10 s,
+which every localize job used to pay), with OpenBLAS told to start no thread pool and pyarrow's
+allocator no background thread, and checks that it is still one thread (PRELOAD_FOR_KIND). The
+job sets torch's and OpenCV's thread counts itself (`apply_thread_limits`), as before.
 
 Protocol, one JSON object per line: the worker writes {"tag", "argv", "env", "cwd",
 "memory_limit_mb"}; the server answers {"tag", "pid"} once forked (or {"tag", "error"}) and
@@ -42,7 +45,7 @@ from typing import Any
 log = logging.getLogger("egocart.worker")
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
-# What every job child imports before its handler; none of it starts a thread or loads numpy.
+# What every job child imports before its handler; none of it starts a thread.
 PRELOAD = (
     "backend.core.settings",
     "backend.jobs.queue",
@@ -53,6 +56,31 @@ PRELOAD = (
     "worker.child",
 )
 EXIT_INTERNAL = 70  # the forked child failed before or outside worker.child.main
+
+# Imported by the server the first time a job of this kind comes, before forking it, so that it
+# and every later job of the kind start with them loaded: torch, OpenCV and the localize
+# pipeline take 5-10 s to import, more than the rest of a short job's start. Kinds not named
+# here (the tests' trivial handlers, `map`) never make the server load them.
+PRELOAD_FOR_KIND: dict[str, tuple[str, ...]] = {
+    "localize": (
+        "numpy",
+        "cv2",
+        "torch",
+        "pyarrow",
+        "worker.privacy.faces",
+        "worker.localize.pipeline",
+        "worker.jobs.localize",
+    ),
+}
+# While importing them: OpenBLAS (numpy's and OpenCV's copies) starts its thread pool when it
+# loads unless told to use one thread, and pyarrow's jemalloc starts a background thread. A
+# process with other threads must not fork (a lock one of them holds stays locked in the child),
+# so the server keeps itself to one thread; it checks after every import and, if a thread
+# appeared anyway, forks no more (the worker then starts fresh interpreters). The price: numpy's
+# own BLAS runs on one thread in a forked job (torch and OpenCV set their pools per job).
+PRELOAD_ENV = {"OPENBLAS_NUM_THREADS": "1", "JE_ARROW_MALLOC_CONF": "background_thread:false"}
+UNSAFE = "unsafe:"  # how an answer starts when the server can no longer fork
+SPAWN_TIMEOUT_S = 120
 
 
 def die_with_parent() -> None:
@@ -90,6 +118,14 @@ def _run_child(req: dict[str, Any], server_pid: int) -> int:
     os.chdir(req["cwd"])
     signal.signal(signal.SIGINT, signal.SIG_DFL)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
+    # Python's `random` reseeds itself in a forked child; numpy's and torch's global generators
+    # would otherwise draw the same numbers in every job forked from the server.
+    numpy = sys.modules.get("numpy")
+    if numpy is not None:
+        numpy.random.seed()
+    torch = sys.modules.get("torch")
+    if torch is not None:
+        torch.seed()
     import worker.child
 
     sys.argv = [str(worker.child.__file__), *req["argv"][1:]]
@@ -120,11 +156,55 @@ def _fork(req: dict[str, Any], req_fd: int, rep_fd: int) -> int:
     return 0  # not reached
 
 
-def serve(req_fd: int, rep_fd: int, preload: tuple[str, ...] = PRELOAD) -> None:
+def thread_count() -> int:
+    try:
+        return len(os.listdir("/proc/self/task"))
+    except OSError:
+        return threading.active_count()
+
+
+def _job_kind(req: dict[str, Any]) -> str:
+    try:
+        return str(json.loads(req["argv"][1]).get("kind", ""))
+    except (IndexError, TypeError, ValueError, AttributeError):
+        return ""
+
+
+def preload_modules(names: tuple[str, ...]) -> str | None:
+    """Import `names` in this process, one thread kept; why not, if another thread appeared."""
+    saved = {k: os.environ.get(k) for k in PRELOAD_ENV}
+    os.environ.update(PRELOAD_ENV)
+    try:
+        for name in names:
+            try:
+                importlib.import_module(name)
+            except Exception as exc:  # the job's child imports it again and reports the error
+                log.warning("fork server: importing %s failed: %s", name, exc)
+                continue
+            n = thread_count()
+            if n > 1:
+                return f"{UNSAFE} importing {name} left the fork server with {n} threads"
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+    return None
+
+
+def serve(
+    req_fd: int,
+    rep_fd: int,
+    preload: tuple[str, ...] = PRELOAD,
+    for_kind: dict[str, tuple[str, ...]] = PRELOAD_FOR_KIND,
+) -> None:
     """The server's loop: fork a child per request, report each child's end."""
     signal.signal(signal.SIGINT, signal.SIG_IGN)  # the worker decides when to stop
     for name in preload:
         importlib.import_module(name)
+    unsafe = None if thread_count() == 1 else f"{UNSAFE} the fork server started with threads"
+    loaded_kinds: set[str] = set()
     children: set[int] = set()
     buf = b""
     open_ = True
@@ -143,6 +223,13 @@ def serve(req_fd: int, rep_fd: int, preload: tuple[str, ...] = PRELOAD) -> None:
                 while b"\n" in buf:
                     line, buf = buf.split(b"\n", 1)
                     req = json.loads(line)
+                    kind = _job_kind(req)
+                    if not unsafe and kind in for_kind and kind not in loaded_kinds:
+                        loaded_kinds.add(kind)
+                        unsafe = preload_modules(for_kind[kind])
+                    if unsafe:
+                        _send(rep_fd, {"tag": req["tag"], "error": unsafe})
+                        continue
                     try:
                         pid = _fork(req, req_fd, rep_fd)
                     except OSError as exc:
@@ -199,11 +286,14 @@ class ForkedChild:
 class ForkServer:
     """The worker's handle on its fork server (start it from the worker's main thread)."""
 
-    def __init__(self, env: dict[str, str]) -> None:
+    def __init__(self, env: dict[str, str], *, preload_for_kind: bool = True) -> None:
         req_r, self._req_w = os.pipe()
         self._rep_r, rep_w = os.pipe()
         self.proc = subprocess.Popen(
-            [sys.executable, "-m", "worker.forkserver", str(req_r), str(rep_w)],
+            [
+                *(sys.executable, "-m", "worker.forkserver", str(req_r), str(rep_w)),
+                "1" if preload_for_kind else "0",
+            ],
             env=env,
             cwd=str(REPO_ROOT),
             pass_fds=(req_r, rep_w),
@@ -246,10 +336,14 @@ class ForkServer:
             except OSError:
                 self._waiting.pop(tag, None)
                 raise
-        if not event.wait(30) or not answer or not isinstance(answer[0], ForkedChild):
+        # The first job of a kind waits while the server imports what it needs (seconds; more
+        # on a loaded machine). An answer after this is too late: its child is killed (_read).
+        if not event.wait(SPAWN_TIMEOUT_S) or not answer or not isinstance(answer[0], ForkedChild):
             with self._lock:
                 self._waiting.pop(tag, None)
-            why = answer[0] if answer else "no answer in 30 s"
+                if answer and str(answer[0]).startswith(UNSAFE):
+                    self._closed = True  # fresh interpreters from now on
+            why = answer[0] if answer else f"no answer in {SPAWN_TIMEOUT_S} s"
             raise OSError(f"the fork server could not start the job: {why}")
         child: ForkedChild = answer[0]
         return child
@@ -272,6 +366,11 @@ class ForkServer:
                     if "tag" in msg:
                         waiting = self._waiting.pop(int(msg["tag"]), None)
                         if waiting is None:
+                            if "pid" in msg:  # too late: the worker started the job elsewhere
+                                late = int(msg["pid"])
+                                for kill in (os.killpg, os.kill):
+                                    with contextlib.suppress(OSError):
+                                        kill(late, signal.SIGKILL)
                             continue
                         event, answer, argv = waiting
                         if "pid" in msg:
@@ -312,4 +411,5 @@ class ForkServer:
 
 
 if __name__ == "__main__":
-    serve(int(sys.argv[1]), int(sys.argv[2]))
+    kinds = PRELOAD_FOR_KIND if sys.argv[3:4] != ["0"] else {}
+    serve(int(sys.argv[1]), int(sys.argv[2]), for_kind=kinds)

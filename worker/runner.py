@@ -48,7 +48,9 @@ class Worker:
         """Run slots until stopped (or until idle / max_jobs, for tests and scripts)."""
         if self.settings.job_fork_server:
             # From this (the main) thread: the server dies with the thread that started it.
-            self._forkserver = ForkServer(self.child_env())
+            self._forkserver = ForkServer(
+                self.child_env(), preload_for_kind=self.settings.job_preload
+            )
         try:
             self._run_slots(max_jobs, exit_when_idle)
         finally:

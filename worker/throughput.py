@@ -9,11 +9,14 @@ the child's interpreter start and `import torch` (a few seconds a job) are not i
 same process: idle, then with a hog of one spinning process per core at normal priority. The
 report is wall seconds per video minute, per stage, the real-time factor, and hog / idle.
 With --slots, the same videos also go through real worker processes (`egocart worker
---concurrency N`), and the report compares total throughput per slot count.
+--concurrency N`), and the report compares total throughput per slot count. With
+--compare-haar, each condition also runs with the face detector used before BlazeFace (three
+Haar cascade passes, worker.sweeps.face_detector), in turns in the same process.
 """
 
 from __future__ import annotations
 
+import contextlib
 import itertools
 import json
 import os
@@ -108,6 +111,24 @@ def _enqueue(settings, slug: str, videos: list[Path]) -> None:  # type: ignore[n
             accept_local_file(db, settings=settings, path=v, store_id=slug, recorded_at=None)
 
 
+@contextlib.contextmanager
+def _face_detector(name: str):  # type: ignore[no-untyped-def]
+    """The product's detector, or ("haar") the one used before it, for the jobs run inside."""
+    import worker.privacy.faces as faces
+
+    if name == "blazeface":
+        yield
+        return
+    from worker.sweeps.face_detector import haar_detector
+
+    saved = faces.detect_faces
+    faces.detect_faces = haar_detector()  # type: ignore[assignment]
+    try:
+        yield
+    finally:
+        faces.detect_faces = saved  # type: ignore[assignment]
+
+
 def run_jobs_in_process(
     settings, slug: str, videos: list[tuple[Path, str, float]]
 ) -> list[JobTiming]:  # type: ignore[no-untyped-def]
@@ -168,7 +189,9 @@ def run_jobs_in_process(
     return out
 
 
-def run_worker(settings, slug: str, videos: list[Path], concurrency: int) -> float:  # type: ignore[no-untyped-def]
+def run_worker(  # type: ignore[no-untyped-def]
+    settings, slug: str, videos: list[Path], concurrency: int, *, preload: bool = True
+) -> float:
     """Wall seconds for a real `egocart worker --concurrency N` to finish every video's job."""
     _enqueue(settings, slug, videos)
     env = dict(os.environ)
@@ -178,6 +201,7 @@ def run_worker(settings, slug: str, videos: list[Path], concurrency: int) -> flo
             "DATABASE_URL": "",
             "EGOCART_KEEP_RAW_VIDEOS_DAYS": "1",
             "EGOCART_JOB_POLL_SECONDS": "0.2",
+            "EGOCART_JOB_PRELOAD": "1" if preload else "0",
         }
     )
     t0 = time.perf_counter()
@@ -257,6 +281,18 @@ def _loadavg() -> str:
     default="",
     help="Also time real worker processes at these --concurrency values, e.g. 1,2.",
 )
+@click.option(
+    "--compare-preload/--no-compare-preload",
+    default=False,
+    show_default=True,
+    help="With --slots, also run the workers with EGOCART_JOB_PRELOAD=0.",
+)
+@click.option(
+    "--compare-haar/--no-compare-haar",
+    default=False,
+    show_default=True,
+    help="Also run each condition with the former Haar-cascade face detector.",
+)
 @click.option("--json", "json_out", type=click.Path(path_type=Path, dir_okay=False))
 def bench_throughput(
     data: Path,
@@ -266,6 +302,8 @@ def bench_throughput(
     seconds: float,
     hog: bool,
     slots: str,
+    compare_preload: bool,
+    compare_haar: bool,
     json_out: Path | None,
 ) -> None:
     """Localize-job wall time per video minute and per stage, idle and beside a CPU hog."""
@@ -297,16 +335,24 @@ def bench_throughput(
             dest = root / "videos" / f"{i:02d}-{w}x{h}.mp4"
             dest.parent.mkdir(parents=True, exist_ok=True)
             encoded.append((dest, f"{w}x{h}", reencode(src, dest, (w, h), seconds)))
-        conditions = ["idle"] + (["hog"] if hog else [])
-        for cond in conditions:
-            settings, slug = _scratch(root, data, model_dir, f"data-{cond}")
+        detectors = ["blazeface"] + (["haar"] if compare_haar else [])
+        loads = ["idle"] + (["hog"] if hog else [])
+        # run names: "idle", "hog", and with --compare-haar "idle, haar", "hog, haar"
+        runs = [
+            (load, det, load if det == "blazeface" else f"{load}, {det}")
+            for load in loads
+            for det in detectors
+        ]
+        for load, det, cond in runs:
+            settings, slug = _scratch(root, data, model_dir, f"data-{cond.replace(', ', '-')}")
             console.print(f"[bold]{cond}[/]: {len(encoded)} jobs (load {_loadavg()})")
-            if cond == "hog":
-                with cpu_hog(cpus) as pids:
-                    console.print(f"  CPU hog: {len(pids)} spinning processes")
+            with _face_detector(det):
+                if load == "hog":
+                    with cpu_hog(cpus) as pids:
+                        console.print(f"  CPU hog: {len(pids)} spinning processes")
+                        rows = run_jobs_in_process(settings, slug, encoded)
+                else:
                     rows = run_jobs_in_process(settings, slug, encoded)
-            else:
-                rows = run_jobs_in_process(settings, slug, encoded)
             per_size = {
                 size: _summary([r for r in rows if r.size == size])
                 for size in dict.fromkeys(r.size for r in rows)
@@ -326,8 +372,9 @@ def bench_throughput(
         table.add_column("× real time", justify="right")
         table.add_column("hog / idle", justify="right")
         for size in result["runs"]["idle"]["by_size"]:
-            idle = result["runs"]["idle"]["by_size"][size]
-            for cond in conditions:
+            for load, det, cond in runs:
+                idle_run = "idle" if det == "blazeface" else f"idle, {det}"
+                idle = result["runs"][idle_run]["by_size"][size]
                 r = result["runs"][cond]["by_size"][size]
                 ratio = r["wall_s_per_video_minute"] / idle["wall_s_per_video_minute"]
                 table.add_row(
@@ -337,30 +384,41 @@ def bench_throughput(
                     f"{r['wall_s_per_video_minute']:.1f}",
                     f"{r['blur_thread_s_per_video_minute']:.1f}",
                     f"{r['realtime_factor']:.1f}",
-                    f"{ratio:.2f}" if cond != "idle" else "1.00",
+                    f"{ratio:.2f}" if load != "idle" else "1.00",
                 )
-                if cond != "idle":
+                if load != "idle":
                     r["hog_over_idle"] = ratio
         console.print(table)
+        if compare_haar:
+            for size in result["runs"]["idle"]["by_size"]:
+                for load in loads:
+                    new = result["runs"][load]["by_size"][size]["wall_s_per_video_minute"]
+                    old = result["runs"][f"{load}, haar"]["by_size"][size][
+                        "wall_s_per_video_minute"
+                    ]
+                    result["runs"][load]["by_size"][size]["over_haar"] = new / old
+                    console.print(f"{size} {load}: BlazeFace / Haar job time {new / old:.2f}x")
         slot_counts = [int(x) for x in slots.split(",") if x.strip()]
         if slot_counts:
             videos = [v for v, _, _ in encoded]
             minutes = sum(d for _, _, d in encoded) / 60.0
-            walls = {}
+            walls: dict[str, float] = {}
             for n in slot_counts:
-                settings, slug = _scratch(root, data, model_dir, f"data-slots{n}")
-                walls[n] = run_worker(settings, slug, videos, n)
-            base = walls[slot_counts[0]]
+                for preload in (True, False) if compare_preload else (True,):
+                    name = str(n) if preload else f"{n}, no preload"
+                    settings, slug = _scratch(
+                        root, data, model_dir, f"data-slots{n}-{'p' if preload else 'np'}"
+                    )
+                    walls[name] = run_worker(settings, slug, videos, n, preload=preload)
+            base = walls[str(slot_counts[0])]
             st = Table(title=f"real worker processes, {len(videos)} jobs ({minutes:.1f} video min)")
             for col in ("--concurrency", "wall s", "video min / min", f"vs {slot_counts[0]} slot"):
                 st.add_column(col, justify="right")
-            for n, wall in walls.items():
-                st.add_row(
-                    str(n), f"{wall:.1f}", f"{minutes * 60 / wall:.2f}", f"{base / wall:.2f}"
-                )
+            for name, wall in walls.items():
+                st.add_row(name, f"{wall:.1f}", f"{minutes * 60 / wall:.2f}", f"{base / wall:.2f}")
             console.print(st)
             result["slots"] = {
-                str(n): {"wall_s": w, "throughput_vs_first": base / w} for n, w in walls.items()
+                name: {"wall_s": w, "throughput_vs_first": base / w} for name, w in walls.items()
             }
         result["loadavg_end"] = _loadavg()
         console.print(

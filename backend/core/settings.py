@@ -43,6 +43,10 @@ class Settings(BaseSettings):
     # Job children fork from a pre-imported server (worker/forkserver.py); off: a fresh
     # interpreter per job.
     job_fork_server: bool = True
+    # The fork server imports torch and the localize pipeline for the first localize job, so
+    # later ones start with them loaded (worker/forkserver.py: PRELOAD_FOR_KIND); off: each
+    # job imports them itself.
+    job_preload: bool = True
     # Extra job kinds, "kind=module:function,..." (tests and plugins).
     job_handlers: str = ""
 

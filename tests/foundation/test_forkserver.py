@@ -68,6 +68,35 @@ def test_a_job_child_starts_as_a_fresh_one_did(tmp_path: Path, fork_server: bool
         assert {j.state for j in db.query(Job).all()} == {"succeeded"}
 
 
+def test_localize_jobs_fork_with_torch_loaded_from_a_one_thread_server(tmp_path: Path) -> None:
+    """The server imports torch and the localize pipeline for the first localize job, so later
+    ones skip the import; it stays one thread; each job still gets its own thread count and its
+    own random numbers. Other kinds never make it load them."""
+    handlers = f"{HANDLERS},localize=tests.support.jobs:report_process"
+    s = make_settings(tmp_path / "data", job_handlers=handlers)
+    upgrade(s.sqlalchemy_url)
+    other, *localize = [tmp_path / f"job{i}.json" for i in range(3)]
+    with session_scope(s.sqlalchemy_url) as db:
+        q.enqueue(db, kind="report_process", payload={"out": str(other)})
+        for out in localize:
+            q.enqueue(db, kind="localize", payload={"out": str(out)})
+    env = settings_env(s)
+    env["EGOCART_JOB_THREADS"] = "1"
+    worker = _worker(env)
+    _, err = worker.communicate(timeout=300)
+    assert worker.returncode == 0, err.decode()[-2000:]
+    first = json.loads(other.read_text())
+    assert not first["torch_loaded"], "a job of another kind does not make the server load torch"
+    infos = [json.loads(out.read_text()) for out in localize]
+    assert first["ppid"] == infos[0]["ppid"] == infos[1]["ppid"], "all forked by the one server"
+    for info in infos:
+        assert info["torch_loaded"]
+        assert info["parent_threads"] == 1, "the server forks with no other thread"
+        assert info["torch_threads"] == 1, "the slot's thread count, set in the job"
+    assert infos[0]["numpy_draw"] != infos[1]["numpy_draw"]
+    assert infos[0]["torch_draw"] != infos[1]["torch_draw"]
+
+
 def test_a_forked_child_that_dies_is_a_crash_and_is_retried(tmp_path: Path) -> None:
     s = make_settings(tmp_path / "data", job_handlers=HANDLERS, job_backoff_seconds=0.0)
     upgrade(s.sqlalchemy_url)

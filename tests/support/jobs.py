@@ -106,7 +106,17 @@ def report_process(ctx: JobContext) -> None:
         "marker": os.environ.get("EGOCART_TEST_MARKER"),
         "cwd": os.getcwd(),
         "argv0": os.path.basename(sys.argv[0]),
+        # what the job found already imported, and how it is set up
+        "torch_loaded": "torch" in sys.modules,
+        "parent_threads": len(os.listdir(f"/proc/{os.getppid()}/task")),
     }
+    if info["torch_loaded"]:
+        import numpy as np
+        import torch
+
+        info["torch_threads"] = torch.get_num_threads()
+        info["numpy_draw"] = float(np.random.random())
+        info["torch_draw"] = float(torch.rand(1).item())
     with open(ctx.job.payload["out"], "w") as fh:
         json.dump(info, fh)
 
