@@ -8,18 +8,23 @@ import numpy as np
 
 from worker.privacy.blazeface import FULL_RANGE, SHORT_RANGE, Detector
 
-# Both of MediaPipe's BlazeFace models, every box of either kept, at a face score of at least
-# 0.3 (MediaPipe's own default is 0.5). Chosen by `python -m worker.sweeps.face_detector` on the
-# drawn faces of worker.privacy.drawn and on real faces pasted into demo-store frames (924
-# pastes of 7 faces at 16-200 px wide, turned, mirrored and dimmed; docs/throughput.md): it
-# covers 89 % of the real faces (100 % from 48 px wide, the Haar cascades used before: 39 %,
-# at most 61 % at any size) and all 36 drawn ones, in about a sixth of the cascades' time. The
-# price of the low threshold is a few blurred patches on shelves (13 boxes on 40 store frames),
-# which the product can afford; a missed face it cannot. Each model sees a letterboxed copy of
-# the frame at its own input size (192 and 128 px), so the work per frame is bounded whatever
-# the video's resolution, and the boxes come back in the frame's pixels.
+# Both of MediaPipe's BlazeFace models, every box of either kept. A box scoring at least SURE
+# (MediaPipe's own default threshold) is kept as it is; one scoring from THRESHOLD up gets a
+# second look: the crop around it, ZOOM times its size, goes through both models again at their
+# input size, and the box is kept if either then scores at least SURE. Small faces get more
+# pixels in that look and score higher; the patterns that fool the detectors in a store (the far
+# end of an aisle) do not. Chosen by `python -m worker.sweeps.face_detector` on the drawn faces
+# of worker.privacy.drawn, on real faces pasted into demo-store frames (924 pastes of 7 faces at
+# 16-200 px wide, turned, mirrored and dimmed) and on demo session frames (docs/throughput.md):
+# 88 % of the real faces covered (all from 48 px wide; the Haar cascades used before: 39 %, at
+# most 61 % at any size), all 36 drawn ones, a box on 6 % of the session frames (which show no
+# person; 28 % without the second look), in about a quarter of the cascades' time. Each model sees
+# a letterboxed copy at its own input size (192 and 128 px), so the work per frame is bounded
+# whatever the video's resolution, and the boxes come back in the frame's pixels.
 MODELS = (FULL_RANGE, SHORT_RANGE)
 THRESHOLD = 0.3
+SURE = 0.5
+ZOOM = 3.0
 
 
 @lru_cache(maxsize=1)
@@ -27,9 +32,29 @@ def _detectors() -> tuple[Detector, ...]:
     return tuple(Detector(m) for m in MODELS)
 
 
-def detect_faces(bgr: np.ndarray, threshold: float = THRESHOLD) -> list[tuple[int, int, int, int]]:
-    """Face boxes (x, y, w, h) in `bgr`'s pixels, from every model."""
-    return [box[:4] for det in _detectors() for box in det.detect(bgr, threshold)]
+def second_look(bgr: np.ndarray, box: tuple[int, int, int, int], zoom: float = ZOOM) -> float:
+    """The best face score of any model on the crop `zoom` times the box's size around it."""
+    x, y, w, h = box
+    cx, cy, half = x + w / 2, y + h / 2, max(w, h) * zoom / 2
+    x0, y0 = max(0, int(cx - half)), max(0, int(cy - half))
+    x1, y1 = min(bgr.shape[1], int(cx + half)), min(bgr.shape[0], int(cy + half))
+    crop = bgr[y0:y1, x0:x1]
+    if crop.size == 0:
+        return 0.0
+    return max(float(det.scores_and_boxes(crop)[0].max()) for det in _detectors())
+
+
+def detect_faces(
+    bgr: np.ndarray, threshold: float = THRESHOLD, sure: float = SURE, zoom: float = ZOOM
+) -> list[tuple[int, int, int, int]]:
+    """Face boxes (x, y, w, h) in `bgr`'s pixels, from every model (zoom 0: no second look,
+    every box from `threshold` up kept)."""
+    out = []
+    for det in _detectors():
+        for x, y, w, h, score in det.detect(bgr, threshold):
+            if score >= sure or zoom <= 0 or second_look(bgr, (x, y, w, h), zoom) >= sure:
+                out.append((x, y, w, h))
+    return out
 
 
 def _grow_and_merge(

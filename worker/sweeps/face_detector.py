@@ -1,6 +1,6 @@
 """Sweep of face detectors for the playback frames: faces covered vs time per frame.
 
-    python -m worker.sweeps.face_detector --frames DIR [--real DIR] [--count 40]
+    python -m worker.sweeps.face_detector --frames DIR [--real DIR] [--sessions DIR] [--count 40]
 
 DIR holds store frames (e.g. a demo store's train_set/rgb/*.jpg), resized to the 320 px playback
 width: time per frame (one OpenCV thread, every detector on the same frames in the same process)
@@ -20,6 +20,10 @@ Faces:
   -20 / 0 / +20 degrees, mirrored or not, at full and at 60 % brightness. The whole group photo
   at playback size (6 faces, 25-33 px wide) is scored as well.
 
+With --sessions (a demo store's sessions/), every 20th frame of its session videos is searched
+too: none shows a person, so the share of them with a box is the share of playback frames that
+would show a needless grey patch.
+
 A face counts as covered when the blurred region (the detector's boxes, grown and merged as
 worker.privacy.faces does before filling them) covers at least 70 % of it.
 """
@@ -37,7 +41,7 @@ import numpy as np
 
 from worker.privacy.blazeface import FULL_RANGE, SHORT_RANGE, Detector
 from worker.privacy.drawn import face_image
-from worker.privacy.faces import _grow_and_merge
+from worker.privacy.faces import _grow_and_merge, detect_faces
 
 Box = tuple[int, int, int, int]
 DetectFn = Callable[[np.ndarray], list[Box]]
@@ -100,6 +104,11 @@ def blaze_detector(models: tuple[Detector, ...], threshold: float) -> DetectFn:
         return [b[:4] for m in models for b in m.detect(bgr, threshold)]
 
     return detect
+
+
+def product_detector(threshold: float, sure: float, zoom: float) -> DetectFn:
+    """worker.privacy.faces.detect_faces (both models, a second look below `sure`)."""
+    return lambda bgr: detect_faces(bgr, threshold, sure, zoom)
 
 
 @dataclass(frozen=True)
@@ -199,6 +208,25 @@ def group_photo(real_dir: Path) -> tuple[np.ndarray, list[Box]]:
     return small, boxes
 
 
+def _session_frames(sessions_dir: Path, step: int = 20) -> list[np.ndarray]:
+    """Every `step`-th frame of each session video, at the playback width (no person in them)."""
+    out = []
+    for video in sorted(sessions_dir.glob("*/video.mp4")):
+        cap = cv2.VideoCapture(str(video))
+        i = 0
+        while True:
+            ok, frame = cap.read()
+            if not ok:
+                break
+            if i % step == 0:
+                h, w = frame.shape[:2]
+                size = (320, round(h * 320 / w))
+                out.append(cv2.resize(frame, size, interpolation=cv2.INTER_AREA))
+            i += 1
+        cap.release()
+    return out
+
+
 def detectors() -> dict[str, DetectFn]:
     full, short = Detector(FULL_RANGE), Detector(SHORT_RANGE)
     out: dict[str, DetectFn] = {"haar alt2+profile@192 (before)": haar_detector()}
@@ -206,6 +234,10 @@ def detectors() -> dict[str, DetectFn]:
         out[f"blazeface full@{thr}"] = blaze_detector((full,), thr)
         out[f"blazeface short@{thr}"] = blaze_detector((short,), thr)
         out[f"blazeface full+short@{thr}"] = blaze_detector((full, short), thr)
+    # a second look at boxes scoring from 0.3 to 0.5: kept if the crop around them scores 0.5
+    for zoom in (2.0, 3.0):
+        out[f"both@0.3, look x{zoom:g} >=0.5"] = product_detector(0.3, 0.5, zoom)
+    out["both@0.25, look x3 >=0.5"] = product_detector(0.25, 0.5, 3.0)
     return out
 
 
@@ -214,8 +246,14 @@ def detectors() -> dict[str, DetectFn]:
     "--frames", "frames_dir", required=True, type=click.Path(file_okay=False, path_type=Path)
 )
 @click.option("--real", "real_dir", type=click.Path(file_okay=False, path_type=Path))
+@click.option(
+    "--sessions",
+    "sessions_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    help="A demo store's sessions/: every 20th frame of each */video.mp4, for false boxes.",
+)
 @click.option("--count", default=40, show_default=True, help="Store frames timed.")
-def main(frames_dir: Path, real_dir: Path | None, count: int) -> None:
+def main(frames_dir: Path, real_dir: Path | None, sessions_dir: Path | None, count: int) -> None:
     cv2.setNumThreads(1)
     files = sorted(frames_dir.glob("*.jpg"))
     files = files[:: max(1, len(files) // count)][:count]
@@ -228,13 +266,17 @@ def main(frames_dir: Path, real_dir: Path | None, count: int) -> None:
     if not store:
         raise click.ClickException(f"no .jpg frames in {frames_dir}")
     drawn = drawn_faces()
+    session_frames = _session_frames(sessions_dir) if sessions_dir else []
     real = real_faces(real_dir, store) if real_dir else []
     group = group_photo(real_dir) if real_dir else None
     click.echo(
         f"{len(store)} store frames from {frames_dir}; {len(drawn)} drawn faces; "
-        f"{len(real)} pasted real faces"
+        f"{len(real)} pasted real faces; {len(session_frames)} session frames"
     )
-    head = f"{'detector':34s} {'drawn':>7s} {'real':>9s} {'group':>5s} {'false':>5s} {'ms':>6s}"
+    head = (
+        f"{'detector':34s} {'drawn':>7s} {'real':>9s} {'group':>5s} {'false':>5s} "
+        f"{'sess %':>6s} {'ms':>6s}"
+    )
     by_size = "  ".join(f"{s:>3d}" for s in SIZES)
     click.echo(f"{head}   real covered (%) by face width px: {by_size}")
     for name, detect in detectors().items():
@@ -256,9 +298,12 @@ def main(frames_dir: Path, real_dir: Path | None, count: int) -> None:
             ]
             sizes = "  ".join(f"{v:>3.0f}" for v in per)
         r = f"{sum(hits)}/{len(real)}" if real else "-"
+        sess = "-"
+        if session_frames:
+            sess = f"{100 * np.mean([len(detect(f)) > 0 for f in session_frames]):.1f}"
         click.echo(
-            f"{name:34s} {d:>3d}/{len(drawn)} {r:>9s} {g:>5s} {false:>5d} {best * 1000:>6.1f}"
-            f"   {sizes}"
+            f"{name:34s} {d:>3d}/{len(drawn)} {r:>9s} {g:>5s} {false:>5d} {sess:>6s} "
+            f"{best * 1000:>6.1f}   {sizes}"
         )
 
 
