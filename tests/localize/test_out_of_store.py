@@ -195,6 +195,52 @@ def test_a_video_whose_heads_disagree_more_than_the_stores_own_frames_is_unlocal
     assert un.all()
 
 
+def test_what_a_mostly_foreign_video_leaves_localized_is_judged_by_the_heads_test_too(
+    tiny: tuple[Path, Path],
+) -> None:
+    """A video of which only a handful of frames pass the frame test (here the store's own
+    session with the lens covered for all but 18 of its 90 frames) leaves too few frames for a
+    whole-video test; those few are still judged by the heads test: refused under a ceiling
+    below their median disagreement, kept under one above it. A short video (under 30 frames)
+    is not judged as a whole at all."""
+    from dataclasses import replace
+
+    from worker.localize.evidence import CONSISTENCY_MIN_FRAMES, HEADS_FACTOR, REMAINDER_MIN_FRAMES
+    from worker.localize.foreign import covered_lens
+    from worker.localize.pipeline import get_localizer
+    from worker.localize.video import decode_sampled
+
+    store, model = tiny
+    loc = get_localizer(model)
+    frames = list(decode_sampled(_session_video(store), 3.0, loc.art.input_hw).frames[:90])
+    keep = 18
+    assert REMAINDER_MIN_FRAMES <= keep < CONSISTENCY_MIN_FRAMES
+    frames[keep:] = covered_lens(frames[keep:])
+
+    def judged(fr: list[np.ndarray], q50: float) -> tuple[float | None, np.ndarray]:
+        saved = loc.art.ood
+        stats = {**saved.stats, "frames": 5000, "disagree_q50": q50}
+        loc.art.ood = replace(saved, path_min=0.0, stats=stats)
+        try:
+            _, obs, _ = loc.observations(loc.features(fr))
+            track = loc.smooth(obs, 1 / 3)
+        finally:
+            loc.art.ood = saved
+        assert track.path_consistency is None, "the path test needs 30 localized frames"
+        return track.heads_disagreement, unlocalized_mask(track.zone_id, track.position_sigma_m)
+
+    median, un = judged(frames, 1e6)
+    assert median is not None and median > 0
+    # the tiny model flags the session's first frame on its own (one frame: no stretch)
+    assert un[: keep - 3].sum() <= 1 and un[keep + 3 :].all(), "the covered part alone is cut"
+    _, un = judged(frames, 2.0 * median / HEADS_FACTOR)
+    assert un[: keep - 3].sum() <= 1
+    _, un = judged(frames, 0.5 * median / HEADS_FACTOR)
+    assert un.all(), "the remainder of a mostly covered video is refused by the heads test"
+    short, un = judged(frames[:keep], 0.5 * median / HEADS_FACTOR)
+    assert short is None and un.sum() <= 1, "a short video is judged by its frames only"
+
+
 def test_a_model_trained_before_the_evidence_was_recorded_still_loads(
     tiny: tuple[Path, Path], tmp_path: Path, caplog: pytest.LogCaptureFixture
 ) -> None:

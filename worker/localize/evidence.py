@@ -69,6 +69,14 @@ PATH_MIN_BLOCKS = 8  # fewer validation blocks give no reliable floor: the test 
 HEADS_FACTOR = 1.1
 HEADS_MIN_FRAMES = 1000  # fewer recorded held-out frames give no reliable median: the test is off
 CONSISTENCY_MIN_FRAMES = 30  # shorter videos are judged by their frames' similarity only
+# A video of at least CONSISTENCY_MIN_FRAMES frames of which fewer stay localized (the rest
+# failed the frame test) has its remainder judged by the heads test alone, from this many frames
+# up (two windows' worth). On validation data only (`python -m worker.sweeps.ood_signals
+# remainder`, 2026-12-20: `make demo`'s store, seed 7, its validation sessions 100-102 and six
+# random layouts) the test refuses 17-39 % of windows of the store's own frames and 68-100 % of
+# look-alike stores' whatever the length from 6 to 29 frames: a weak test, used only where most
+# of the video already failed the frame test (such a video needs review whatever this says).
+REMAINDER_MIN_FRAMES = 10
 
 
 def running_median(x: np.ndarray, window: int = WINDOW) -> np.ndarray:

@@ -16,6 +16,7 @@ from worker.localize.calibration import apply_calibration
 from worker.localize.evidence import (
     BRIDGE_SECONDS,
     CONSISTENCY_MIN_FRAMES,
+    REMAINDER_MIN_FRAMES,
     frame_evidence,
     long_runs,
     path_consistency,
@@ -134,13 +135,20 @@ class Localizer:
                 track.zone_posterior[s:e] = part.zone_posterior
             if part.consistency is not None and track.consistency is not None:
                 track.consistency[s:e] = part.consistency
-        if judge_video and int((~cut).sum()) >= CONSISTENCY_MIN_FRAMES:
-            track.path_consistency = self.path_consistency(track, ~cut)
+        kept = int((~cut).sum())
+        whole = kept >= CONSISTENCY_MIN_FRAMES
+        # a video long enough to judge whose frames mostly failed the frame test: what is left
+        # gets no benefit of the doubt, the heads test judges it too (not the path test: the
+        # track restarts after every cut, so a short remainder's consistency means little)
+        rest = n >= CONSISTENCY_MIN_FRAMES and REMAINDER_MIN_FRAMES <= kept < CONSISTENCY_MIN_FRAMES
+        if judge_video and (whole or rest):
             floor = self.art.ood.path_min
+            pc = self.path_consistency(track, ~cut) if whole else None
+            track.path_consistency = pc
             wd = running_median(dis, self.art.ood.window)
             track.heads_disagreement = float(np.median(wd[~cut]))
             ceiling = self.art.ood.heads_max()
-            if (floor is not None and track.path_consistency < floor) or (
+            if (floor is not None and pc is not None and pc < floor) or (
                 ceiling is not None and track.heads_disagreement > ceiling
             ):
                 cut = np.ones(n, bool)

@@ -197,6 +197,69 @@ def video_signals(model_dir: str, val_dir: str, layout_seeds: str, frames: int) 
         row(f"random layout {s}", fr)
 
 
+@click.command()
+@click.option("--model", "model_dir", required=True)
+@click.option("--val", "val_dir", required=True, help="Validation sessions (demo-store sessions).")
+@click.option("--layout-seeds", default="1,2,3,4,5,6", show_default=True)
+@click.option("--frames", default=150, show_default=True)
+@click.option("--lengths", default="6,10,15,20,29", show_default=True)
+def remainder(model_dir: str, val_dir: str, layout_seeds: str, frames: int, lengths: str) -> None:
+    """The whole-video heads test on the few frames a mostly flagged video leaves localized.
+
+    A video whose frames mostly fail the frame test keeps a remainder of K < CONSISTENCY_MIN_FRAMES
+    frames. This slides every window of K consecutive unflagged frames over the store's own
+    validation sessions (what a covered lens over most of an own video would leave) and over
+    videos of random layouts (plans the bench never renders), and prints the share of windows
+    the heads test (median windowed disagreement > OodModel.heads_max) refuses."""
+    from worker.localize.evidence import running_median
+    from worker.localize.foreign import other_layout_frames
+    from worker.localize.pipeline import get_localizer
+    from worker.localize.video import decode_sampled
+
+    loc = get_localizer(Path(model_dir))
+    ceiling = loc.art.ood.heads_max()
+    if ceiling is None:
+        raise click.ClickException("this model records no heads' median: the test is off")
+    ks = [int(x) for x in lengths.split(",") if x.strip()]
+    h, w = loc.art.input_hw
+
+    def refused(fr: list[np.ndarray]) -> dict[int, float]:
+        _, obs, _ = loc.observations(loc.features(fr))
+        dis = np.linalg.norm(obs.reg_xy - obs.cand_xy[:, 0], axis=1)
+        flags = loc.art.ood.flags(obs.cand_sim[:, 0], dis)
+        wd = running_median(dis, loc.art.ood.window)[~flags]
+        out = {}
+        for k in ks:
+            if len(wd) < k:
+                out[k] = float("nan")
+                continue
+            med = np.median(np.lib.stride_tricks.sliding_window_view(wd, k), axis=1)
+            out[k] = float(np.mean(med > ceiling))
+        return out
+
+    print(f"heads ceiling {ceiling:.2f} m; share of windows of K unflagged frames refused")
+    print("video                 " + "".join(f"  K={k:<5}" for k in ks))
+    rows: dict[str, dict[int, float]] = {}
+    for v in sorted(Path(val_dir, "sessions").glob("*/video.mp4")):
+        rows[f"own {v.parent.name}"] = refused(
+            list(decode_sampled(v, 3.0, loc.art.input_hw).frames)
+        )
+    for s in (int(x) for x in layout_seeds.split(",") if x.strip()):
+        fr = other_layout_frames(frames, w, h, seed=s * 50, layout="random", layout_seed=s)
+        rows[f"random layout {s}"] = refused(fr)
+    for name, r in rows.items():
+        print(f"{name:<22}" + "".join(f"  {100 * r[k]:>5.1f}%" for k in ks))
+    own = [r for n, r in rows.items() if n.startswith("own")]
+    far = [r for n, r in rows.items() if not n.startswith("own")]
+    print(
+        "worst own (refused)   " + "".join(f"  {100 * max(r[k] for r in own):>5.1f}%" for k in ks)
+    )
+    print(
+        "worst foreign (kept)  "
+        + "".join(f"  {100 * (1 - min(r[k] for r in far)):>5.1f}%" for k in ks)
+    )
+
+
 @click.group()
 def cli() -> None:
     """OOD diagnostics."""
@@ -206,6 +269,7 @@ cli.add_command(main, "similarity")
 cli.add_command(consistency, "consistency")
 cli.add_command(path_factor, "path-factor")
 cli.add_command(video_signals, "video-signals")
+cli.add_command(remainder, "remainder")
 
 
 if __name__ == "__main__":
