@@ -7,6 +7,8 @@ STAMP := .venv/.installed-stamp
 FRONT_SRC := $(shell find frontend/src frontend/index.html frontend/package.json frontend/vite.config.* frontend/tsconfig*.json -type f 2>/dev/null)
 BACKEND_SRC := $(shell find backend -name '*.py' 2>/dev/null)
 PY_PATHS := backend worker tests migrations
+# pytest-xdist workers for `make test`: the suite is sized for this project's 2-core machine
+PYTEST_WORKERS ?= 2
 export PIP_DISABLE_PIP_VERSION_CHECK := 1
 
 .PHONY: demo test lint typecheck pytest frontend venv runtime chromium serve worker clean
@@ -54,7 +56,7 @@ typecheck: venv
 	.venv/bin/mypy
 
 pytest: venv
-	.venv/bin/pytest
+	.venv/bin/pytest -n $(PYTEST_WORKERS) --dist loadgroup
 
 serve: runtime frontend
 	$(PY) -m backend.cli serve

@@ -19,6 +19,20 @@ PG_ADMIN_URL = os.environ.get(
 REPO = Path(__file__).resolve().parents[1]
 
 
+# `make test` runs the suite on both cores (pytest-xdist, `--dist loadgroup`). Tests that share
+# an expensive fixture stay on one worker so that it is built once: a whole folder where a
+# session fixture serves several files (the browser stack, the tiny store, the mapping trip),
+# otherwise a file (module fixtures such as the crash-safety store).
+SHARED_FOLDERS = ("browser", "sim", "mapping")
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    for item in items:
+        rel = Path(str(item.path)).resolve().relative_to(REPO / "tests")
+        group = rel.parts[0] if rel.parts[0] in SHARED_FOLDERS else rel.as_posix()
+        item.add_marker(pytest.mark.xdist_group(group))
+
+
 @pytest.fixture(autouse=True)
 def _clear_settings_cache() -> Iterator[None]:
     get_settings.cache_clear()

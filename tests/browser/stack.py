@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import hashlib
 import os
 import shutil
@@ -11,6 +13,7 @@ import sys
 import time
 import urllib.error
 import urllib.request
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -49,11 +52,26 @@ def _code_key(*folders: str) -> str:
 def demo_store_dir() -> Path:
     """The tiny demo store (store.json, plans, one session video), generated once and cached."""
     out = CACHE / f"store-tiny-seed1-{_code_key('worker/sim')}"
-    if not (out / "manifest.json").is_file():
-        tmp = _own_tmp(out)
-        _egocart("demo-store", "generate", "--out", str(tmp), "--preset", "tiny", "--seed", "1")
-        _publish(tmp, out)
+    with _building(out):
+        if not (out / "manifest.json").is_file():
+            tmp = _own_tmp(out)
+            _egocart("demo-store", "generate", "--out", str(tmp), "--preset", "tiny", "--seed", "1")
+            _publish(tmp, out)
     return out
+
+
+@contextlib.contextmanager
+def _building(out: Path) -> Iterator[None]:
+    """Hold `out`'s lock file while checking for it and building it: the suite's two xdist
+    workers (and a second test run beside this one) wait for one build instead of each
+    rendering or training the same artefact."""
+    CACHE.mkdir(parents=True, exist_ok=True)
+    with open(CACHE / f"{out.name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
 
 
 def _own_tmp(out: Path) -> Path:
@@ -78,17 +96,18 @@ def demo_model_dir(store_dir: Path) -> Path | None:
     """A quickly trained localization model for the tiny store, cached; None if training fails."""
     key = _code_key("worker/localize", "worker/train")
     out = CACHE / f"model-{store_dir.name}-{key}"
-    if not (out / "metrics.json").is_file():
-        tmp = _own_tmp(out)
-        # few epochs: the browser story needs a finished session, not the best accuracy
-        args = ["train", "--store", STORE_ID, "--data", str(store_dir), "--epochs", "8"]
-        args += ["--augment", "1", "--out", str(tmp), "--no-register"]
-        try:
-            _egocart(*args, env={**os.environ, "EGOCART_DATA_DIR": str(CACHE / "train-data")})
-        except (subprocess.CalledProcessError, subprocess.TimeoutExpired):
-            shutil.rmtree(tmp, ignore_errors=True)
-            return None
-        _publish(tmp, out)
+    with _building(out):
+        if not (out / "metrics.json").is_file():
+            tmp = _own_tmp(out)
+            # few epochs: the browser story needs a finished session, not the best accuracy
+            args = ["train", "--store", STORE_ID, "--data", str(store_dir), "--epochs", "8"]
+            args += ["--augment", "1", "--out", str(tmp), "--no-register"]
+            try:
+                _egocart(*args, env={**os.environ, "EGOCART_DATA_DIR": str(CACHE / "train-data")})
+            except (subprocess.CalledProcessError, subprocess.TimeoutExpired):
+                shutil.rmtree(tmp, ignore_errors=True)
+                return None
+            _publish(tmp, out)
     return out
 
 
