@@ -178,6 +178,31 @@ class Stack:
                 )
             )
         self.wait_healthy()
+        self.wait_ingested()
+
+    def wait_ingested(self, timeout: float = 180) -> None:
+        """Wait until the API has ingested every session registered before the start: the
+        stories read the simulated week from the dashboard, and the API ingests it in the
+        background. On a loaded machine a story once found 40 of the 60 sessions there."""
+        from sqlalchemy import func, select
+
+        from backend.sessions.models import CartSession, SessionStatus
+
+        deadline = time.monotonic() + timeout
+        while True:
+            with session_scope(self.settings.sqlalchemy_url) as db:
+                waiting = db.execute(
+                    select(func.count())
+                    .select_from(CartSession)
+                    .where(CartSession.status == SessionStatus.written.value)
+                ).scalar_one()
+            if waiting == 0:
+                return
+            if time.monotonic() > deadline:
+                raise RuntimeError(f"{waiting} sessions still not ingested after {timeout} s")
+            if self.procs[0].poll() is not None:
+                raise RuntimeError(f"the API exited:\n{self.logs[0].read_text()[-3000:]}")
+            time.sleep(0.3)
 
     def wait_healthy(self, timeout: float = 60) -> None:
         deadline = time.monotonic() + timeout
