@@ -19,18 +19,20 @@ PG_ADMIN_URL = os.environ.get(
 REPO = Path(__file__).resolve().parents[1]
 
 
-# `make test` runs the suite on both cores (pytest-xdist, `--dist loadgroup`). Tests that share
-# an expensive fixture stay on one worker so that it is built once: a whole folder where a
-# session fixture serves several files (the browser stack, the tiny store, the mapping trip),
-# otherwise a file (module fixtures such as the crash-safety store).
-SHARED_FOLDERS = ("browser", "sim", "mapping")
+# `make test` runs the suite on both cores (pytest-xdist, `--dist loadgroup`). Tests are handed
+# out one by one, which balances the two workers; each worker builds the session and module
+# fixtures it needs, and the costly cached artefacts (the tiny store and its model) are built
+# once under a file lock (tests/browser/stack.py). Only tests/sim stays on one worker: its tiny
+# store and its layouts' stores are rendered by fixtures (about 30 s and 80 s) that a second
+# worker would render again.
+SHARED_FOLDERS = ("sim",)
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
     for item in items:
         rel = Path(str(item.path)).resolve().relative_to(REPO / "tests")
-        group = rel.parts[0] if rel.parts[0] in SHARED_FOLDERS else rel.as_posix()
-        item.add_marker(pytest.mark.xdist_group(group))
+        if rel.parts[0] in SHARED_FOLDERS:
+            item.add_marker(pytest.mark.xdist_group(rel.parts[0]))
 
 
 @pytest.fixture(autouse=True)
