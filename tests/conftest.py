@@ -22,10 +22,11 @@ REPO = Path(__file__).resolve().parents[1]
 # `make test` runs the suite on both cores (pytest-xdist, `--dist loadgroup`). Tests are handed
 # out one by one, which balances the two workers; each worker builds the session and module
 # fixtures it needs, and the costly cached artefacts (the tiny store and its model) are built
-# once under a file lock (tests/browser/stack.py). Only tests/sim stays on one worker: its tiny
-# store and its layouts' stores are rendered by fixtures (about 30 s and 80 s) that a second
-# worker would render again.
-SHARED_FOLDERS = ("sim",)
+# once under a file lock (tests/browser/stack.py). Two folders stay on one worker each:
+# tests/sim, whose tiny store and layouts' stores are rendered by fixtures (about 30 s and 80 s)
+# that a second worker would render again, and tests/browser, whose stories are told on one
+# running stack (the API, a worker and the simulated week, about 2 min to set up).
+SHARED_FOLDERS = ("sim", "browser")
 
 
 def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:

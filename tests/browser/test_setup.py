@@ -95,9 +95,16 @@ def test_create_a_store_upload_its_plan_and_draw_a_zone(page: Page, tmp_path: Pa
 
 
 def test_a_new_store_without_sessions_shows_empty_states(page: Page) -> None:
-    page.goto("/dashboard?store_id=corner-shop")
-    if page.get_by_text("There is no store").count():
-        pytest.skip("runs after the setup story that creates corner-shop")
+    # its own new store: the setup story above may run on another xdist worker's stack (this
+    # test used to rely on it, and its skip check read the page before the stores had loaded)
+    csrf = next(c["value"] for c in page.context.cookies() if c["name"] == "egocart_csrf")
+    r = page.request.post(
+        "/api/stores",
+        data={"slug": "empty-shop", "name": "Empty shop", "width_m": 12, "height_m": 8},
+        headers={"X-CSRF-Token": csrf},
+    )
+    assert r.status in (200, 201), r.text()
+    page.goto("/dashboard?store_id=empty-shop")
     # one empty state everywhere, naming what to do
     for panel in ("heatmap-panel", "dwell-panel", "occupancy-panel", "compare-panel"):
         empty = page.locator(f"#{panel}").get_by_test_id("no-match")

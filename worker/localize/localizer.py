@@ -104,7 +104,9 @@ class Localizer:
         floor (OodModel.path_min, recorded at training) does not follow a path through this
         store, and one whose heads disagree (median) more than the store's own frames allow
         (OodModel.heads_max) does not look like this store to both heads: either way all its
-        frames are written unlocalized."""
+        frames are written unlocalized. A video of CONSISTENCY_MIN_FRAMES frames or more that
+        keeps fewer localized (from REMAINDER_MIN_FRAMES up) has that remainder judged by the
+        heads test alone."""
         n = len(obs.reg_xy)
         # the per-frame evidence, once: the frame flags and the whole-video heads test read it
         if n:
