@@ -111,6 +111,12 @@ def page(context: BrowserContext, stack: Stack) -> Iterator[Page]:
     assert not errors, f"JavaScript errors on the page: {errors}"
 
 
+def csrf_headers(page: Page) -> dict[str, str]:
+    """The header a signed-in page's own API writes carry (the CSRF cookie's value)."""
+    csrf = next(c["value"] for c in page.context.cookies() if c["name"] == "egocart_csrf")
+    return {"X-CSRF-Token": csrf}
+
+
 def screenshot(page: Page, name: str) -> Path:
     """Save a screenshot as a test artefact (docs/images/screenshots holds the current set)."""
     SHOTS.mkdir(parents=True, exist_ok=True)

@@ -200,15 +200,17 @@ class Stack:
                 return
             if time.monotonic() > deadline:
                 raise RuntimeError(f"{waiting} sessions still not ingested after {timeout} s")
-            if self.procs[0].poll() is not None:
-                raise RuntimeError(f"the API exited:\n{self.logs[0].read_text()[-3000:]}")
+            self._check_api_alive()
             time.sleep(0.3)
+
+    def _check_api_alive(self) -> None:
+        if self.procs[0].poll() is not None:
+            raise RuntimeError(f"the API exited:\n{self.logs[0].read_text()[-3000:]}")
 
     def wait_healthy(self, timeout: float = 60) -> None:
         deadline = time.monotonic() + timeout
         while time.monotonic() < deadline:
-            if self.procs[0].poll() is not None:
-                raise RuntimeError(f"the API exited:\n{self.logs[0].read_text()[-3000:]}")
+            self._check_api_alive()
             try:
                 with urllib.request.urlopen(f"{self.url}/api/health", timeout=2) as r:
                     if r.status == 200:

@@ -5,6 +5,7 @@ from __future__ import annotations
 import pytest
 from playwright.sync_api import Page, WebSocket
 
+from tests.browser.conftest import csrf_headers
 from tests.conftest import REPO
 
 pytestmark = pytest.mark.browser
@@ -13,8 +14,7 @@ pytestmark = pytest.mark.browser
 def test_the_3d_view_loads_through_the_api_origin(page: Page) -> None:
     sessions = page.request.get("/api/sessions?limit=5&source=simulated").json()
     sid = next(s["id"] for s in sessions if s.get("trajectory_path") or s["status"] != "pending")
-    csrf = next(c["value"] for c in page.context.cookies() if c["name"] == "egocart_csrf")
-    r = page.request.post(f"/api/sessions/{sid}/scene", headers={"X-CSRF-Token": csrf})
+    r = page.request.post(f"/api/sessions/{sid}/scene", headers=csrf_headers(page))
     assert r.ok, r.text()
     url = r.json()["url"]
     assert url.startswith(f"/api/sessions/{sid}/scene/")

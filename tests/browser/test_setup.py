@@ -9,7 +9,7 @@ import pytest
 from PIL import Image, ImageDraw
 from playwright.sync_api import Page, expect
 
-from tests.browser.conftest import screenshot
+from tests.browser.conftest import csrf_headers, screenshot
 
 pytestmark = pytest.mark.browser
 
@@ -97,11 +97,10 @@ def test_create_a_store_upload_its_plan_and_draw_a_zone(page: Page, tmp_path: Pa
 def test_a_new_store_without_sessions_shows_empty_states(page: Page) -> None:
     # its own new store: the setup story above may run on another xdist worker's stack (this
     # test used to rely on it, and its skip check read the page before the stores had loaded)
-    csrf = next(c["value"] for c in page.context.cookies() if c["name"] == "egocart_csrf")
     r = page.request.post(
         "/api/stores",
         data={"slug": "empty-shop", "name": "Empty shop", "width_m": 12, "height_m": 8},
-        headers={"X-CSRF-Token": csrf},
+        headers=csrf_headers(page),
     )
     assert r.status in (200, 201), r.text()
     page.goto("/dashboard?store_id=empty-shop")

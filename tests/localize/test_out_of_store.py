@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import json
 import shutil
+from dataclasses import replace
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import cv2
 import numpy as np
@@ -20,6 +22,10 @@ import pytest
 from backend.domain.quality import quality, review_reason, unlocalized_mask
 from backend.stores.spec import StoreSpec
 from tests.browser.stack import demo_model_dir, demo_store_dir
+
+if TYPE_CHECKING:
+    from worker.localize.localizer import Localizer
+    from worker.localize.smoother import Observations, SmoothedTrack
 
 pytestmark = pytest.mark.slow
 pytest.importorskip("worker.sim.render", reason="the demo-store generator is not in this tree")
@@ -64,6 +70,20 @@ def _verdict(table: pa.Table) -> tuple[dict[str, object], str | None]:
 def _session_video(store: Path) -> Path:
     sess = sorted(p for p in (store / "sessions").iterdir() if p.is_dir())[0]
     return next(sess / n for n in ("video.mp4", "video.webm") if (sess / n).exists())
+
+
+def _smooth_with_heads_median(
+    loc: Localizer, obs: Observations, q50: float, path_min: float | None
+) -> SmoothedTrack:
+    """Smooth `obs` as a whole video with the heads test on (the tiny model records too few
+    held-out frames for it): the recorded median set to `q50`, the path floor to `path_min`."""
+    saved = loc.art.ood
+    stats = {**saved.stats, "frames": 5000, "disagree_q50": q50}
+    loc.art.ood = replace(saved, path_min=path_min, stats=stats)
+    try:
+        return loc.smooth(obs, 1 / 3)
+    finally:
+        loc.art.ood = saved
 
 
 def test_colour_bars_and_another_layout_end_needing_review(
@@ -126,8 +146,6 @@ def test_a_video_that_does_not_follow_a_path_through_the_store_is_unlocalized_as
     """Frames that each look like the store but jump around its plan (the store's own session
     with its frames shuffled in time: what another store built from the same shelf modules looks
     like to the localizer) fail the whole-video path test; the session in order passes it."""
-    from dataclasses import replace
-
     from worker.localize.pipeline import get_localizer
     from worker.localize.video import decode_sampled
 
@@ -164,8 +182,6 @@ def test_a_video_whose_heads_disagree_more_than_the_stores_own_frames_is_unlocal
     """The whole-video heads test: the store's own session passes a ceiling above its median
     heads' disagreement and is unlocalized as a whole under one below it (the tiny model has
     too few held-out frames for the test, so the recorded median is set here)."""
-    from dataclasses import replace
-
     from worker.localize.evidence import HEADS_FACTOR
     from worker.localize.pipeline import get_localizer
     from worker.localize.video import decode_sampled
@@ -177,13 +193,7 @@ def test_a_video_whose_heads_disagree_more_than_the_stores_own_frames_is_unlocal
     _, obs, _ = loc.observations(loc.features(frames))
 
     def judged(q50: float) -> tuple[float, np.ndarray]:
-        saved = loc.art.ood
-        stats = {**saved.stats, "frames": 5000, "disagree_q50": q50}
-        loc.art.ood = replace(saved, path_min=None, stats=stats)
-        try:
-            track = loc.smooth(obs, 1 / 3)
-        finally:
-            loc.art.ood = saved
+        track = _smooth_with_heads_median(loc, obs, q50, None)
         assert track.heads_disagreement is not None
         return track.heads_disagreement, unlocalized_mask(track.zone_id, track.position_sigma_m)
 
@@ -203,8 +213,6 @@ def test_what_a_mostly_foreign_video_leaves_localized_is_judged_by_the_heads_tes
     whole-video test; those few are still judged by the heads test: refused under a ceiling
     below their median disagreement, kept under one above it. A short video (under 30 frames)
     is not judged as a whole at all."""
-    from dataclasses import replace
-
     from worker.localize.evidence import CONSISTENCY_MIN_FRAMES, HEADS_FACTOR, REMAINDER_MIN_FRAMES
     from worker.localize.foreign import covered_lens
     from worker.localize.pipeline import get_localizer
@@ -216,28 +224,24 @@ def test_what_a_mostly_foreign_video_leaves_localized_is_judged_by_the_heads_tes
     keep = 18
     assert REMAINDER_MIN_FRAMES <= keep < CONSISTENCY_MIN_FRAMES
     frames[keep:] = covered_lens(frames[keep:])
+    feats = loc.features(frames)
+    whole = loc.observations(feats)[1]
+    start = loc.observations(feats[:keep])[1]
 
-    def judged(fr: list[np.ndarray], q50: float) -> tuple[float | None, np.ndarray]:
-        saved = loc.art.ood
-        stats = {**saved.stats, "frames": 5000, "disagree_q50": q50}
-        loc.art.ood = replace(saved, path_min=0.0, stats=stats)
-        try:
-            _, obs, _ = loc.observations(loc.features(fr))
-            track = loc.smooth(obs, 1 / 3)
-        finally:
-            loc.art.ood = saved
+    def judged(obs: Observations, q50: float) -> tuple[float | None, np.ndarray]:
+        track = _smooth_with_heads_median(loc, obs, q50, 0.0)
         assert track.path_consistency is None, "the path test needs 30 localized frames"
         return track.heads_disagreement, unlocalized_mask(track.zone_id, track.position_sigma_m)
 
-    median, un = judged(frames, 1e6)
+    median, un = judged(whole, 1e6)
     assert median is not None and median > 0
     # the tiny model flags the session's first frame on its own (one frame: no stretch)
     assert un[: keep - 3].sum() <= 1 and un[keep + 3 :].all(), "the covered part alone is cut"
-    _, un = judged(frames, 2.0 * median / HEADS_FACTOR)
+    _, un = judged(whole, 2.0 * median / HEADS_FACTOR)
     assert un[: keep - 3].sum() <= 1
-    _, un = judged(frames, 0.5 * median / HEADS_FACTOR)
+    _, un = judged(whole, 0.5 * median / HEADS_FACTOR)
     assert un.all(), "the remainder of a mostly covered video is refused by the heads test"
-    short, un = judged(frames[:keep], 0.5 * median / HEADS_FACTOR)
+    short, un = judged(start, 0.5 * median / HEADS_FACTOR)
     assert short is None and un.sum() <= 1, "a short video is judged by its frames only"
 
 
