@@ -197,7 +197,8 @@ def nudge_piece(
     (its placement, else the worker's best candidate), scored like the admin's points are: the
     share of keyframes inside an obstacle of the plan (``blocked_share``) and the residual to the
     admin's points if it was placed by points. The worker's search scores (cost, depth against
-    shelves, margin) belonged to the pose it found and are cleared."""
+    shelves, margin) belonged to the pose it found and are cleared here; the API scores the new
+    pose again on the plan's grids (``backend.domain.planfit.rescore``)."""
     for d in doc["pieces"]:
         if d["id"] != piece_id:
             continue

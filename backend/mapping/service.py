@@ -10,6 +10,7 @@ import re
 import shutil
 import zipfile
 from collections.abc import Callable
+from functools import lru_cache
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +20,7 @@ from sqlalchemy.orm import Session
 from backend.core.settings import Settings
 from backend.domain.placement import Nudge, set_points
 from backend.domain.placement import nudge_piece as domain_nudge_piece
+from backend.domain.planfit import PlanGrids, rechain_after, rescore
 from backend.domain.spec import StoreSpec
 from backend.jobs import queue
 from backend.jobs.models import Job
@@ -259,24 +261,47 @@ def _update_piece(
     raise UploadError(f"no piece {piece_id!r} in store {store_id!r}", 404)
 
 
+@lru_cache(maxsize=4)
+def _grids_of(spec_json: str) -> PlanGrids:
+    return PlanGrids.for_spec(StoreSpec.model_validate_json(spec_json))
+
+
+def plan_grids(spec: StoreSpec) -> PlanGrids:
+    """The plan's rasters the worker scores pieces on (built once per plan: about a second)."""
+    return _grids_of(spec.model_dump_json())
+
+
+def _after_admin(doc: dict[str, Any], piece_id: str, spec: StoreSpec) -> dict[str, Any]:
+    """Score the admin's placement of a piece on the plan (cost, depth against shelves) and
+    search again, chained from it, the later pieces of its run (``rechain_after``)."""
+    g = plan_grids(spec)
+    d = next(d for d in doc["pieces"] if d["id"] == piece_id)
+    rescore(d, g)
+    return {**d, "rechained": rechain_after(doc, piece_id, g)}
+
+
 def set_piece_points(
     db: Session, settings: Settings, store_id: str, piece_id: str, pairs: list[list[float]]
 ) -> dict[str, Any]:
-    """Place a piece from the admin's (keyframe frame, x, y) points; returns the piece."""
+    """Place a piece from the admin's (keyframe frame, x, y) points; returns the piece, with the
+    ids of the later pieces of its run that were placed anew, chained from it (``rechained``)."""
     points = [(int(p[0]), float(p[1]), float(p[2])) for p in pairs]
-    return _update_piece(
-        db, settings, store_id, piece_id, lambda doc, spec: set_points(doc, piece_id, points, spec)
-    )
+
+    def change(doc: dict[str, Any], spec: StoreSpec) -> dict[str, Any]:
+        set_points(doc, piece_id, points, spec)
+        return _after_admin(doc, piece_id, spec)
+
+    return _update_piece(db, settings, store_id, piece_id, change)
 
 
 def nudge_piece(
     db: Session, settings: Settings, store_id: str, piece_id: str, nudge: Nudge
 ) -> dict[str, Any]:
-    """Drag / turn / mirror a piece on the plan (about its path centroid); returns the piece."""
-    return _update_piece(
-        db,
-        settings,
-        store_id,
-        piece_id,
-        lambda doc, spec: domain_nudge_piece(doc, piece_id, nudge, spec),
-    )
+    """Drag / turn / mirror a piece on the plan (about its path centroid); returns the piece,
+    scored again on the plan, with the later pieces chained from it as after points."""
+
+    def change(doc: dict[str, Any], spec: StoreSpec) -> dict[str, Any]:
+        domain_nudge_piece(doc, piece_id, nudge, spec)
+        return _after_admin(doc, piece_id, spec)
+
+    return _update_piece(db, settings, store_id, piece_id, change)

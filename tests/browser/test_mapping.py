@@ -38,6 +38,7 @@ pytestmark = pytest.mark.browser
 
 def _mapped_piece(stack: Stack) -> dict[str, Any]:
     from backend.domain.placement import placement_json
+    from backend.domain.planfit import scan_json
     from backend.domain.zones import points_in_polygon
     from worker.mapping.camera import Intrinsics
     from worker.mapping.placement import PlanGrids, accepted, scan_points, search
@@ -69,8 +70,8 @@ def _mapped_piece(stack: Stack) -> dict[str, Any]:
     cam = Intrinsics(height_m=spec.camera_height_m)
     rend = Renderer(spec, cam.width, cam.height)
     depths = [rend.render(x, y, u, v)[1] for (x, y), (u, v) in zip(truth, uv, strict=True)]
-    pl = search(PlanGrids.for_spec(spec, cam.height_m), lxy, scan_points(lxy, luv, depths, cam),
-                spec.entrance, 0.6, "entrance")  # fmt: skip
+    scan = scan_points(lxy, luv, depths, cam)
+    pl = search(PlanGrids.for_spec(spec, cam.height_m), lxy, scan, spec.entrance, 0.6, "entrance")
     frames = np.round(np.arange(0.05, track.duration, 0.4) * 10).astype(int).tolist()[: len(lxy)]
     ok = accepted(pl)
     return {
@@ -82,6 +83,7 @@ def _mapped_piece(stack: Stack) -> dict[str, Any]:
         "uv": np.round(luv, 5).tolist(),
         "scale": 1.0,
         "checks": {},
+        "scan": scan_json(scan),
         "candidate": placement_json(pl),
         "placement": placement_json(pl) if ok else None,
         "status": "placed" if ok else "needs points",
@@ -165,14 +167,16 @@ def test_admin_turns_and_drags_a_piece_and_switches_the_model(
     expect(page.get_by_test_id(f"piece-{piece_id}")).to_be_visible()
     row.get_by_role("button", name="Correct").click()
 
-    # a 5 degree turn: the piece is now placed by hand and its score is the plan's
+    # a 5 degree turn: the piece is now placed by hand and its score is the plan's, its depth
+    # against the shelves included
     page.get_by_role("button", name="Turn 5° counter-clockwise").click()
     expect(
         page.get_by_role("status").filter(has_text=f"Piece {piece_id} turned +5°")
-    ).to_be_visible()
+    ).to_contain_text("m from the shelves")
     m = page.request.get(f"/api/stores/{STORE_ID}/mapping").json()
     p = next(q for q in m["pieces"] if q["id"] == piece_id)
-    assert p["placement"]["method"] == "moved"
+    assert p["placement"]["method"] == "moved" and p["placement"]["scan_m"] is not None
+    expect(page.get_by_test_id(f"method-{piece_id}")).to_have_text("your drag / turn")
     turned = round(100 * p["placement"]["blocked_frac"])
     expect(blocked).to_have_text(f"{turned} %")
 

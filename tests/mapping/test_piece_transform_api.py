@@ -3,7 +3,6 @@ its share off free space is recomputed on the store's plan, and only admins may 
 
 from __future__ import annotations
 
-import json
 from collections.abc import Iterator
 
 import numpy as np
@@ -11,12 +10,9 @@ import pytest
 from fastapi.testclient import TestClient
 
 from backend.core.settings import Settings
-from backend.db.session import session_scope
-from backend.mapping.models import MappingState, MappingVideo
-from backend.mapping.service import placement_file
-from backend.stores.service import upsert_store
-from tests.accounts.helpers import api, login, make_users
-from worker.sim.store import aisle_centre_x, build_demo_store
+from tests.accounts.helpers import api, login
+from tests.mapping.scenes import demo_store_with_mapped_video
+from worker.sim.store import aisle_centre_x
 
 
 def _piece() -> dict[str, object]:
@@ -44,23 +40,8 @@ def _piece() -> dict[str, object]:
 
 @pytest.fixture
 def client(settings: Settings) -> Iterator[TestClient]:
-    make_users(settings)
-    with session_scope(settings.sqlalchemy_url) as db:
-        upsert_store(db, spec=build_demo_store(), stores_root=settings.stores_dir, source_dir=None)
-        mv = MappingVideo(
-            store_id="demo",
-            sha256="0" * 64,
-            size_bytes=1,
-            original_name="trip.mp4",
-            storage_path="mapping/demo/trip.mp4",
-            state=MappingState.mapped.value,
-        )
-        db.add(mv)
-        db.flush()
-        f = placement_file(settings, mv)
     doc = {"version": 1, "runs": [], "pieces": [_piece()], "unplaced_spans": []}
-    f.parent.mkdir(parents=True, exist_ok=True)
-    f.write_text(json.dumps(doc))
+    demo_store_with_mapped_video(settings, doc, "trip.mp4")
     with api(settings) as c:
         yield c
 

@@ -7,11 +7,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from tests.mapping.scenes import broken_aisle_run, drive, run_pieces
 from worker.mapping.camera import Intrinsics
 from worker.mapping.checks import Piece, check_and_cut, scale_cuts
 from worker.mapping.placement import PlanGrids, accepted, place_by_points, scan_points, search
 from worker.mapping.reconstruct import SubModel
-from worker.sim.paths import Planner, Track, drive_waypoints
+from worker.sim.paths import Planner
 from worker.sim.render import Renderer
 from worker.sim.store import build_demo_store
 
@@ -22,15 +23,6 @@ CAM = Intrinsics()
 def world():  # type: ignore[no-untyped-def]
     spec = build_demo_store()
     return spec, Planner(spec), PlanGrids.for_spec(spec), Renderer(spec, 320, 240)
-
-
-def _drive(planner: Planner, start: tuple[float, float], heading: float, legs) -> dict:  # type: ignore[no-untyped-def]
-    tr = Track()
-    tr.start(start, heading)
-    for leg in legs:
-        drive_waypoints(planner, tr, leg, 0.8)
-    t = np.arange(0.05, tr.duration, 0.4)
-    return tr.sample(t)
 
 
 def _piece(smp: dict, rend: Renderer, th: float, shift: tuple[float, float]):  # type: ignore[no-untyped-def]
@@ -47,7 +39,7 @@ def _piece(smp: dict, rend: Renderer, th: float, shift: tuple[float, float]):  #
 
 def test_a_piece_from_the_entrance_is_put_back_where_it_was(world) -> None:  # type: ignore[no-untyped-def]
     spec, planner, grids, rend = world
-    smp = _drive(planner, spec.entrance, np.pi / 2, [[(1.45, 9.0)]])
+    smp = drive(planner, spec.entrance, np.pi / 2, [[(1.45, 9.0)]])
     truth, lxy, luv, depths = _piece(smp, rend, th=2.1, shift=(5.0, -3.0))
     scan = scan_points(lxy, luv, depths, CAM)
     pl = search(grids, lxy, scan, spec.entrance, 0.6, "entrance")
@@ -62,7 +54,7 @@ def test_a_chained_piece_in_an_aisle_is_put_back_where_it_was(world) -> None:  #
     from worker.sim.store import aisle_centre_x
 
     x = aisle_centre_x(2)
-    smp = _drive(planner, (x, 5.2), np.pi / 2, [[(x, 12.0)]])
+    smp = drive(planner, (x, 5.2), np.pi / 2, [[(x, 12.0)]])
     truth, lxy, luv, depths = _piece(smp, rend, th=-0.7, shift=(0.0, 0.0))
     scan = scan_points(lxy, luv, depths, CAM)
     # the previous piece ended about a metre from where this one starts
@@ -77,7 +69,7 @@ def test_without_an_anchor_a_look_alike_aisle_is_not_a_guess(world) -> None:  # 
     from worker.sim.store import aisle_centre_x
 
     x = aisle_centre_x(3)
-    smp = _drive(planner, (x, 6.0), np.pi / 2, [[(x, 11.0)]])
+    smp = drive(planner, (x, 6.0), np.pi / 2, [[(x, 11.0)]])
     truth, lxy, luv, depths = _piece(smp, rend, th=0.4, shift=(1.0, 1.0))
     pl = search(grids, lxy, scan_points(lxy, luv, depths, CAM), None, 0.0, "search")
     placed, _ = pl.apply(lxy, luv)
@@ -88,7 +80,7 @@ def test_without_an_anchor_a_look_alike_aisle_is_not_a_guess(world) -> None:  # 
 
 def test_admin_points_with_error_place_a_piece_within_their_error(world) -> None:  # type: ignore[no-untyped-def]
     spec, planner, grids, rend = world
-    smp = _drive(planner, spec.entrance, np.pi / 2, [[(1.45, 9.0)]])
+    smp = drive(planner, spec.entrance, np.pi / 2, [[(1.45, 9.0)]])
     truth, lxy, luv, _ = _piece(smp, rend, th=1.0, shift=(2.0, 2.0))
     frames = np.arange(len(lxy)) * 4
     piece = Piece("run", frames, lxy, luv, 1.0)
@@ -128,24 +120,6 @@ def test_checks_cut_a_sub_model_at_a_scale_jump_and_a_heading_flip() -> None:
     assert spans[1][1] < 45 * 3 <= spans[2][0]
 
 
-def _run_pieces(smp: dict, rend: Renderer, cuts: list[tuple[int, int]], turns: list[float]):  # type: ignore[no-untyped-def]
-    """Pieces of one run from one drive: samples [a, b) per cut, each in its own turned frame,
-    with the depth the camera saw at each keyframe (frames at 10 fps, samples 0.4 s apart)."""
-    xy = np.c_[smp["x"], smp["y"]]
-    uv = np.c_[smp["u"], smp["v"]]
-    frames = np.round(smp["t"] * 10).astype(np.int64) if "t" in smp else np.arange(len(xy)) * 4
-    depth = {
-        int(f): rend.render(x, y, u, v)[1] for f, (x, y), (u, v) in zip(frames, xy, uv, strict=True)
-    }
-    pieces, truths = [], []
-    for (a, b), th in zip(cuts, turns, strict=True):
-        c, s = np.cos(th), np.sin(th)
-        R = np.array([[c, -s], [s, c]])
-        pieces.append(Piece("run", frames[a:b], (xy[a:b] - xy[a]) @ R.T, uv[a:b] @ R.T, 1.0))
-        truths.append(xy[a:b])
-    return pieces, truths, depth.get
-
-
 def test_a_piece_after_a_long_break_is_placed_right_or_left_for_the_admin(world) -> None:  # type: ignore[no-untyped-def]
     """A run from the entrance, SfM broken twice: for 1.6 s (the next piece is chained on where the
     cart was, facing about the same way) and for 8.4 s (the cart rolled on round a corner). A piece
@@ -154,10 +128,10 @@ def test_a_piece_after_a_long_break_is_placed_right_or_left_for_the_admin(world)
     from worker.mapping.pipeline import place_run
 
     spec, planner, grids, rend = world
-    smp = _drive(planner, spec.entrance, np.pi / 2, [[(1.45, 10.0)], [(4.05, 10.0), (4.05, 4.0)]])
+    smp = drive(planner, spec.entrance, np.pi / 2, [[(1.45, 10.0)], [(4.05, 10.0), (4.05, 4.0)]])
     n = len(smp["x"])
     cuts = [(0, 14), (17, 27), (47, n)]  # 1.6 s and 8.4 s without a reconstruction
-    pieces, truths, depth_of = _run_pieces(smp, rend, cuts, [0.3, -1.2, 2.5])
+    pieces, truths, depth_of = run_pieces(smp, rend, cuts, [0.3, -1.2, 2.5])
     res = place_run(spec, grids, pieces, depth_of, 10.0, CAM)
     errs = []
     for p, (pl, ok), truth in zip(pieces, res, truths, strict=True):
@@ -179,12 +153,12 @@ def test_a_chained_piece_looks_wider_when_the_last_piece_drifted(world) -> None:
 
     spec, planner, grids, rend = world
     x = aisle_centre_x(2)
-    smp = _drive(
+    smp = drive(
         planner, spec.entrance, np.pi / 2, [[(1.45, 4.5), (x, 4.5), (x, 12.9)], [(x, 16.0)]]
     )
     inside = np.nonzero((np.abs(smp["x"] - x) < 0.1) & (smp["y"] > 5.5))[0]
     cut = int(inside[np.argmax(smp["y"][inside] > 9.0)])
-    pieces, truths, depth_of = _run_pieces(
+    pieces, truths, depth_of = run_pieces(
         smp, rend, [(0, cut), (cut + 1, len(smp["x"]))], [0.3, -1.0]
     )
     a = pieces[0]
@@ -202,3 +176,34 @@ def test_a_chained_piece_looks_wider_when_the_last_piece_drifted(world) -> None:
     assert ok and e < 0.15, e
     _ok, e_before = err(float("inf"), 0.0)  # no second look: pulled towards the drifted anchor
     assert e_before > 0.4, e_before
+
+
+def test_the_admins_points_on_one_piece_place_the_next_one_chained_from_it(world) -> None:  # type: ignore[no-untyped-def]
+    """Far from the entrance, up a look-alike aisle, SfM breaks twice. The first piece has no
+    anchor and waits for points; the second, searched over the whole floor, lands in another
+    aisle. Once the admin places the first piece with two clicks, the second is searched again
+    chained from it (as the store page does) and lands where the cart was."""
+    from backend.domain.placement import set_points
+    from backend.domain.planfit import rechain_after
+
+    spec, planner, grids, rend = world
+    doc, pieces, truths = broken_aisle_run(spec, planner, grids, rend)
+
+    def error(i: int) -> float:
+        pl = doc["pieces"][i]["placement"]
+        placed = pieces[i].xy @ np.asarray(pl["R"]).T + np.asarray(pl["t"])
+        return float(np.linalg.norm(placed - truths[i], axis=1).mean())
+
+    assert doc["pieces"][0]["status"] == "needs points", doc["pieces"][0]["candidate"]
+    # the whole-floor search put the second piece in a look-alike aisle (or left it waiting)
+    assert doc["pieces"][1]["placement"] is None or error(1) > 2.0
+    fr = pieces[0].frames
+    set_points(doc, "run.0", [(int(fr[k]), *truths[0][k]) for k in (0, len(fr) - 1)], spec)
+    assert rechain_after(doc, "run.0", grids) == ["run.1"]
+    placed = doc["pieces"][1]["placement"]
+    assert placed["method"] == "chain" and placed["chained_from"] == "run.0", placed
+    assert error(1) < 0.15, error(1)
+    # a piece the admin placed is never moved by a chain from an earlier one
+    set_points(doc, "run.1", [(int(f), *truths[1][k]) for k, f in enumerate(pieces[1].frames)])
+    assert rechain_after(doc, "run.0", grids) == []
+    assert doc["pieces"][1]["placement"]["method"] == "points"

@@ -10,11 +10,14 @@ Two sources of mapping videos:
   again from the store's manifest (`worker.sim.truth`), never read by the mapping itself.
 
 The stand-in for the admin: a piece the search does not place gets, for at most 3 of its
-keyframes (far apart), the ground-truth position plus 0.2 m of random error, as clicks.
+keyframes (far apart), the ground-truth position plus 0.2 m of random error, as clicks; after each,
+the later pieces of its run are searched again chained from it (as the store page does), and the
+same clicks without that search are scored beside it (``without_rechain``).
 """
 
 from __future__ import annotations
 
+import copy
 import json
 import os
 import tempfile
@@ -73,26 +76,66 @@ def map_parallel(spec: Any, videos: list[Path], work: Path, workers: int) -> dic
 
 
 def click_stand_in(
-    doc: dict[str, Any], truth: dict[str, dict[str, np.ndarray]], spec: Any, seed: int
-) -> int:
-    """Give every piece the search left unplaced <= 3 noisy ground-truth clicks; returns clicks."""
+    doc: dict[str, Any],
+    truth: dict[str, dict[str, np.ndarray]],
+    spec: Any,
+    seed: int,
+    rechain: bool = True,
+) -> tuple[int, list[str]]:
+    """Give every piece the search left unplaced <= 3 noisy ground-truth clicks, in time order;
+    returns (clicks, ids of the pieces placed anew by the chained search after a click). With
+    ``rechain`` the later pieces of the run are searched again chained from each clicked piece,
+    as the store page and `egocart map points --store-json` do, so they may need no clicks."""
+    from backend.domain.planfit import PlanGrids, rechain_after, rescore
     from worker.mapping.doc import set_points
 
     rng = np.random.default_rng(seed)
-    clicks = 0
-    for p in doc["pieces"]:
+    g = PlanGrids.for_spec(spec) if rechain else None
+    clicks, again = 0, []
+    for p in sorted(doc["pieces"], key=lambda d: (d["run_id"], int(d["frames"][0]))):
         if p["status"] == "placed":
             continue
-        g = truth[p["run_id"]]
+        tr = truth[p["run_id"]]
         fr = np.asarray(p["frames"])
         pick = fr[np.linspace(0, len(fr) - 1, min(3, len(fr))).astype(int)]
         pairs = [
-            (int(f), float(g["x"][f] + rng.normal(0, 0.2)), float(g["y"][f] + rng.normal(0, 0.2)))
+            (int(f), float(tr["x"][f] + rng.normal(0, 0.2)), float(tr["y"][f] + rng.normal(0, 0.2)))
             for f in pick
         ]
         set_points(doc, p["id"], pairs, spec)
         clicks += len(pairs)
-    return clicks
+        if g is not None:
+            rescore(p, g)
+            again += rechain_after(doc, p["id"], g)
+    return clicks, again
+
+
+def add_scans(doc: dict[str, Any], spec: Any) -> int:
+    """Give the pieces of a placement file written before scans were kept their depth scans,
+    from the runs' depth frames (as `egocart map` computes them); returns how many were added."""
+    import functools
+
+    from backend.domain.planfit import scan_json
+    from worker.mapping.camera import Intrinsics
+    from worker.mapping.doc import piece_from_doc
+    from worker.mapping.pipeline import depth_dir_for
+    from worker.mapping.placement import scan_points
+    from worker.mapping.reconstruct import _read_depth
+
+    cam = Intrinsics(height_m=spec.camera_height_m)
+    runs = {r["run_id"]: r for r in doc["runs"]}
+    n = 0
+    for d in doc["pieces"]:
+        run = runs[d["run_id"]]
+        ddir = depth_dir_for(Path(run["video"]))
+        if d.get("scan") or d.get("scale") is None or ddir is None:
+            continue
+        c = cam.scaled_to(run["width"], run["height"]) if run["width"] != cam.width else cam
+        depth_of = functools.partial(_read_depth, ddir)
+        pc = piece_from_doc(d)
+        d["scan"] = scan_json(scan_points(pc.xy, pc.uv, [depth_of(int(f)) for f in pc.frames], c))
+        n += 1
+    return n
 
 
 def score_labels(doc: dict[str, Any], truth: dict[str, dict[str, np.ndarray]]) -> dict[str, Any]:
@@ -378,14 +421,29 @@ def bench_onboarding(
             if p["status"] == "placed" and p["placement"]["method"] not in ("points", "moved")
         }
         auto = len(auto_ids)
-        clicks = click_stand_in(doc, truth, spec, seed)
+        if placement_in is not None:
+            out["scans_added"] = add_scans(doc, spec)
+        # the same pieces and clicks without the chained search after each click, for comparison
+        plain = copy.deepcopy(doc)
+        clicks_plain, _ = click_stand_in(plain, truth, spec, seed, rechain=False)
+        scored_plain = score_labels(plain, truth)
+        clicks, rechained = click_stand_in(doc, truth, spec, seed)
         out.update(score_labels(doc, truth))
+        out["without_rechain"] = {
+            "clicks": clicks_plain,
+            "pos_err_m": scored_plain["pos_err_m"],
+            "misplaced_pieces": scored_plain["misplaced_pieces"],
+        }
         out.update(
             {
                 "pieces": len(doc["pieces"]),
                 "placed_by_search": auto,
-                "placed_with_clicks": len(doc["pieces"]) - auto,
+                "placed_with_clicks": sum(
+                    (d.get("placement") or {}).get("method") == "points" for d in doc["pieces"]
+                ),
                 "clicks": clicks,
+                "placed_by_rechain": len(rechained),
+                "rechained_pieces": rechained,
                 "share_placed_without_clicks": round(auto / max(1, len(doc["pieces"])), 3),
                 "map_s": round(t_map, 1),
                 "map_workers": workers if data is not None else 1,

@@ -136,7 +136,10 @@ def run_cmd(
 def points_cmd(
     placement: Path, piece_id: str, pairs: tuple[str, ...], store_json: Path | None
 ) -> None:
-    """Place a piece from keyframe -> floor-plan point pairs (the admin's correction)."""
+    """Place a piece from keyframe -> floor-plan point pairs (the admin's correction); with
+    --store-json, score it on the plan and search again, chained from it, the later pieces of its
+    run (as the store page does)."""
+    from backend.domain.planfit import PlanGrids, rechain_after, rescore
     from worker.mapping.pipeline import load_doc, set_points
 
     doc = load_doc(placement)
@@ -149,8 +152,14 @@ def points_cmd(
         d = set_points(doc, piece_id, parsed, spec)
     except (KeyError, ValueError) as exc:
         raise click.ClickException(str(exc)) from exc
+    again: list[str] = []
+    if spec is not None:
+        g = PlanGrids.for_spec(spec)
+        rescore(d, g)
+        again = rechain_after(doc, piece_id, g)
     placement.write_text(json.dumps(doc))
-    click.echo(json.dumps({"piece": piece_id, "residual_m": d["placement"]["residual_m"]}))
+    out = {"piece": piece_id, "residual_m": d["placement"]["residual_m"], "rechained": again}
+    click.echo(json.dumps(out))
 
 
 @map_group.command("accept")

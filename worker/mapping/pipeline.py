@@ -14,27 +14,31 @@ from typing import Any
 
 import numpy as np
 
+from backend.domain.planfit import (
+    ALTERNATIVES,
+    CHAIN_RECHECK_COST,
+    CHAIN_WIDE_M,
+    FAIR_RADIUS_M,
+    MIN_MARGIN,
+    scan_json,
+)
 from backend.domain.spec import StoreSpec
 from worker.mapping.camera import Intrinsics
 from worker.mapping.checks import Piece, check_and_cut
 from worker.mapping.doc import load_doc, piece_from_doc, placement_json, set_points
 from worker.mapping.keyframes import select_keyframes
-from worker.mapping.placement import Placement, PlanGrids, accepted, scan_points, search
+from worker.mapping.placement import (
+    Placement,
+    PlanGrids,
+    accepted,
+    chain_search,
+    scan_points,
+    search,
+)
 from worker.mapping.reconstruct import _read_depth, reconstruct, segments
 
 Progress = Callable[[str, float], None]
 ENTRANCE_RADIUS_M = 0.6
-CHAIN_SPEED_MPS = 1.3  # walking pace and a little more
-CHAIN_MAX_RADIUS_M = 10.0  # beyond this the whole floor is searched
-# second look: a chained pose costing more than this is searched again this much wider. Chosen by
-# worker/sweeps/chain_placement.py on the egocart layout's two mapping tours (validation): 2
-# misplaced pieces -> 0, 93 -> 95 of 105 placed without clicks; 0.09-0.12 gave the same result
-CHAIN_RECHECK_COST = 0.10
-CHAIN_WIDE_M = 2.0
-# a chained piece starts facing about where the previous one ended: SfM's first keyframes are
-# loose by a few degrees, and the cart turns at most about 90 deg/s during a break
-CHAIN_TURN_DEG = 25.0
-CHAIN_TURN_DEG_S = 90.0
 START_WINDOW_S = 6.0  # a first piece starting this soon after the video start is near the entrance
 
 
@@ -120,24 +124,11 @@ def map_runs(
         run_pieces.sort(key=lambda p: int(p.frames[0]))
         progress("place", base + 0.95 / n_total)
         depth_of = functools.partial(_read_depth, depth_dir)
-        placed = place_run(spec, grids, run_pieces, depth_of, fps, c)
-        for p, (pl, ok) in zip(run_pieces, placed, strict=True):
+        scans: list[np.ndarray | None] = []
+        placed = place_run(spec, grids, run_pieces, depth_of, fps, c, scans=scans)
+        for p, (pl, ok), scan in zip(run_pieces, placed, scans, strict=True):
             pid = f"{run_id}.{len([q for q in pieces_out if q['run_id'] == run_id])}"
-            pieces_out.append(
-                {
-                    "id": pid,
-                    "run_id": run_id,
-                    "frames": [int(f) for f in p.frames],
-                    "span_s": [round(p.frames[0] / fps, 2), round(p.frames[-1] / fps, 2)],
-                    "xy": np.round(p.xy, 4).tolist(),
-                    "uv": np.round(p.uv, 5).tolist(),
-                    "scale": None if not math.isfinite(p.scale) else round(p.scale, 5),
-                    "checks": p.checks,
-                    "candidate": placement_json(pl),
-                    "placement": placement_json(pl) if ok else None,
-                    "status": "placed" if ok else "needs points",
-                }
-            )
+            pieces_out.append(piece_doc(pid, p, fps, pl, ok, scan))
             if log:
                 log(f"{pid}: {pieces_out[-1]['status']} {pieces_out[-1]['candidate']}")
     progress("done", 1.0)
@@ -160,62 +151,71 @@ def place_run(
     cam: Intrinsics,
     recheck_cost: float = CHAIN_RECHECK_COST,
     wide_m: float = CHAIN_WIDE_M,
+    scans: list[np.ndarray | None] | None = None,
+    min_margin: float = MIN_MARGIN,
+    alternatives: int = ALTERNATIVES,
+    known_scans: list[np.ndarray | None] | None = None,
+    fair_radius_m: float = FAIR_RADIUS_M,
 ) -> list[tuple[Placement | None, bool]]:
     """Place a run's pieces (in time order) on the plan: (best pose found, accepted) per piece.
 
     The first piece of a run that starts soon after the video start is searched near the entrance;
     a later one near where the last accepted piece was at its start (as far as a cart rolls in the
-    gap, facing about the same way); one with neither, over the whole free floor."""
+    gap, facing about the same way: ``backend.domain.planfit.chain_search``); one with neither,
+    over the whole free floor. Each piece's depth scan is appended to ``scans`` when given;
+    ``known_scans`` gives them instead of the depth frames (a sweep placing the same pieces again)."""
     out: list[tuple[Placement | None, bool]] = []
     prev: tuple[Piece, Placement] | None = None
-    for p in pieces:
-        depths = [depth_of(int(f)) for f in p.frames]
+    for i, p in enumerate(pieces):
         pl: Placement | None = None
+        scan: np.ndarray | None = None
         if math.isfinite(p.scale):
-            scan = scan_points(p.xy, p.uv, depths, cam)
+            known = known_scans[i] if known_scans is not None else None
+            if known is None:
+                known = scan_points(p.xy, p.uv, [depth_of(int(f)) for f in p.frames], cam)
+            scan = known
             start_s = p.frames[0] / fps
             if prev is None and start_s <= START_WINDOW_S and spec.entrance is not None:
                 # the trip starts at the entrance; the cart moved little before this piece
                 r = min(4.0, ENTRANCE_RADIUS_M + 0.6 * start_s)
-                pl = search(grids, p.xy, scan, spec.entrance, r, "entrance")
+                pl = search(grids, p.xy, known, spec.entrance, r, "entrance", alternatives=0)
             elif prev is not None:
-                pp, ppl = prev
-                # where the previous piece was at this piece's start: its last keyframe, or,
-                # where the two overlap (sub-models of one segment can share keyframes), its
-                # keyframe at this piece's first frame
-                k = min(int(np.searchsorted(pp.frames, p.frames[0])), len(pp.frames) - 1)
-                ends, facings = ppl.apply(pp.xy[k : k + 1], pp.uv[k : k + 1])
-                end, h_end = ends[0], facings[0]
-                gap_s = max(0.0, (p.frames[0] - pp.frames[k]) / fps)
-                # as far as a cart can roll in the gap: a tighter cap put the piece where it
-                # could not be, and a look-alike spot inside the cap passed the checks
-                r = 0.4 + CHAIN_SPEED_MPS * gap_s
-                tol = min(np.pi, math.radians(CHAIN_TURN_DEG + CHAIN_TURN_DEG_S * gap_s))
-                if r <= CHAIN_MAX_RADIUS_M:
-                    anchor = (float(end[0]), float(end[1]))
-                    facing = (math.atan2(h_end[1], h_end[0]), tol)
-                    pl = search(grids, p.xy, scan, anchor, r, "chain", facing, p.uv[0])
-                    if pl.cost > recheck_cost and wide_m > 0:
-                        # a poor fit near the anchor: the previous piece's tail may have drifted
-                        # (scale creeps down a long aisle). Look wider; take a clearly better pose
-                        # there, and leave the piece to the admin when it is not clear.
-                        wide = search(
-                            grids, p.xy, scan, anchor, r + wide_m, "chain", facing, p.uv[0]
-                        )
-                        if wide.cost < pl.cost - 1e-6:  # a better pose further off
-                            if not accepted(wide):  # ... but not a clear one
-                                wide.margin = min(wide.margin, 0.0)
-                            pl = wide
-                else:
-                    pl = search(grids, p.xy, scan, None, 0.0, "search")
-            else:
-                pl = search(grids, p.xy, scan, None, 0.0, "search")
-        ok = pl is not None and accepted(pl)
+                pl = chain_search(
+                    grids, prev, p, known, fps, recheck_cost, wide_m, min_margin, alternatives,
+                    fair_radius_m,
+                )  # fmt: skip
+            if pl is None:
+                pl = search(grids, p.xy, known, None, 0.0, "search", None, None, alternatives)
+        if scans is not None:
+            scans.append(scan)
+        ok = pl is not None and accepted(pl, min_margin)
         if ok:
             assert pl is not None
             prev = (p, pl)
         out.append((pl, ok))
     return out
+
+
+def piece_doc(
+    pid: str, p: Piece, fps: float, pl: Placement | None, ok: bool, scan: np.ndarray | None
+) -> dict[str, Any]:
+    """A piece as the placement file keeps it (see ``docs/onboarding.md``)."""
+    return {
+        "id": pid,
+        "run_id": p.run_id,
+        "frames": [int(f) for f in p.frames],
+        "span_s": [round(p.frames[0] / fps, 2), round(p.frames[-1] / fps, 2)],
+        "xy": np.round(p.xy, 4).tolist(),
+        "uv": np.round(p.uv, 5).tolist(),
+        "scale": None if not math.isfinite(p.scale) else round(p.scale, 5),
+        "checks": p.checks,
+        # where its depth rays end, in its own frame: the API scores an admin's correction with
+        # it and chains the later pieces of the run from the admin's one
+        "scan": None if scan is None else scan_json(scan),
+        "candidate": placement_json(pl),
+        "placement": placement_json(pl) if ok else None,
+        "status": "placed" if ok else "needs points",
+    }
 
 
 def _span(run_id: str, a: int, b: int, fps: float, why: str) -> dict[str, Any]:
@@ -228,4 +228,6 @@ def _span(run_id: str, a: int, b: int, fps: float, why: str) -> dict[str, Any]:
     }
 
 
-__all__ = ["depth_dir_for", "load_doc", "map_runs", "piece_from_doc", "place_run", "set_points"]
+__all__ = [
+    "depth_dir_for", "load_doc", "map_runs", "piece_doc", "piece_from_doc", "place_run", "set_points",
+]  # fmt: skip

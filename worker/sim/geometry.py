@@ -1,8 +1,9 @@
 """Pure-numpy geometry over a StoreSpec: free space, obstacle distance, rasters (zones: domain).
 
 Anyone may import this (localization smoother, analytics, tests): it needs only numpy
-and the StoreSpec contract. Zone membership is ``backend.domain.zones`` (re-exported here as
-``zone_of`` / ``points_in_polygon``); ``zone_grid`` samples it at cell centres. Grids are
+and the StoreSpec contract. Free space, edge distance and ``Grid`` are ``backend.domain.floor``
+(the API scores mapped pieces with them too) and zone membership is ``backend.domain.zones``, both
+re-exported here; ``zone_grid`` samples zones at cell centres. Grids are
 indexed ``[iy, ix]`` with ``iy = floor(y / cell)`` and ``ix = floor(x / cell)``, i.e. row 0 is
 the bottom of the store (y = 0), unlike images.
 """
@@ -10,10 +11,12 @@ the bottom of the store (y = 0), unlike images.
 from __future__ import annotations
 
 from collections.abc import Sequence
-from dataclasses import dataclass
 
 import numpy as np
 
+from backend.domain.floor import Grid as Grid
+from backend.domain.floor import blocked as blocked
+from backend.domain.floor import distance_to_polygon_edges as distance_to_polygon_edges
 from backend.domain.spec import StoreSpec
 from backend.domain.zones import points_in_polygon as points_in_polygon
 from backend.domain.zones import zone_of as zone_of
@@ -21,74 +24,9 @@ from backend.domain.zones import zone_of as zone_of
 Poly = Sequence[tuple[float, float]]
 
 
-def distance_to_polygon_edges(xs: np.ndarray, ys: np.ndarray, polygon: Poly) -> np.ndarray:
-    """Euclidean distance from each point to the polygon's boundary."""
-    xs = np.asarray(xs, dtype=np.float64)
-    ys = np.asarray(ys, dtype=np.float64)
-    pts = np.asarray(polygon, dtype=np.float64)
-    best = np.full(xs.shape, np.inf)
-    n = len(pts)
-    for i in range(n):
-        a, b = pts[i], pts[(i + 1) % n]
-        e = b - a
-        ee = float(e @ e) or 1e-12
-        s = np.clip(((xs - a[0]) * e[0] + (ys - a[1]) * e[1]) / ee, 0.0, 1.0)
-        d = np.hypot(xs - (a[0] + s * e[0]), ys - (a[1] + s * e[1]))
-        np.minimum(best, d, out=best)
-    return best
-
-
-def blocked(spec: StoreSpec, xs: np.ndarray, ys: np.ndarray, margin_m: float = 0.0) -> np.ndarray:
-    """True where a point is inside an obstacle, within ``margin_m`` of one, or off the plan."""
-    shape = np.shape(xs)
-    xs = np.asarray(xs, dtype=np.float64).ravel()
-    ys = np.asarray(ys, dtype=np.float64).ravel()
-    out = (xs < margin_m) | (ys < margin_m) | (xs > spec.width_m - margin_m)
-    out |= ys > spec.height_m - margin_m
-    for ob in spec.obstacles:
-        out |= points_in_polygon(xs, ys, ob.polygon)
-        if margin_m > 0:
-            pts = np.asarray(ob.polygon)
-            lo, hi = pts.min(axis=0) - margin_m, pts.max(axis=0) + margin_m
-            near = (xs >= lo[0]) & (xs <= hi[0]) & (ys >= lo[1]) & (ys <= hi[1]) & ~out
-            if near.any():
-                d = distance_to_polygon_edges(xs[near], ys[near], ob.polygon)
-                idx = np.flatnonzero(near)
-                out[idx[d < margin_m]] = True
-    return out.reshape(shape)
-
-
 def is_free(spec: StoreSpec, x: float, y: float, margin_m: float = 0.0) -> bool:
     """Whether one point is on the floor and not inside (or within margin of) an obstacle."""
     return not bool(blocked(spec, np.array([x]), np.array([y]), margin_m)[0])
-
-
-@dataclass(frozen=True)
-class Grid:
-    """A raster over the store floor: ``array[iy, ix]`` covers x in [ix*cell, (ix+1)*cell)."""
-
-    cell_m: float
-    nx: int
-    ny: int
-
-    @classmethod
-    def for_spec(cls, spec: StoreSpec, cell_m: float) -> Grid:
-        return cls(
-            cell_m, int(np.ceil(spec.width_m / cell_m)), int(np.ceil(spec.height_m / cell_m))
-        )
-
-    def centres(self) -> tuple[np.ndarray, np.ndarray]:
-        """Metre coordinates of every cell centre, each shaped (ny, nx)."""
-        xs = (np.arange(self.nx) + 0.5) * self.cell_m
-        ys = (np.arange(self.ny) + 0.5) * self.cell_m
-        gx, gy = np.meshgrid(xs, ys)
-        return gx, gy
-
-    def index(self, xs: np.ndarray, ys: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """(iy, ix) of points, clipped to the grid."""
-        ix = np.clip(np.floor(np.asarray(xs) / self.cell_m).astype(np.int64), 0, self.nx - 1)
-        iy = np.clip(np.floor(np.asarray(ys) / self.cell_m).astype(np.int64), 0, self.ny - 1)
-        return iy, ix
 
 
 def occupancy_grid(spec: StoreSpec, cell_m: float = 0.1, margin_m: float = 0.0) -> np.ndarray:

@@ -22,6 +22,7 @@ from typing import Any
 import click
 import numpy as np
 
+from backend.domain.planfit import ALTERNATIVES, FAIR_RADIUS_M, MIN_MARGIN, scan_json, scan_of
 from backend.domain.spec import StoreSpec
 from worker.mapping.camera import Intrinsics
 from worker.mapping.doc import piece_from_doc, placement_json
@@ -41,9 +42,16 @@ SETTINGS: list[tuple[float, float]] = [
 
 
 def replace_doc(
-    spec: StoreSpec, doc: dict[str, Any], recheck_cost: float, wide_m: float
+    spec: StoreSpec,
+    doc: dict[str, Any],
+    recheck_cost: float,
+    wide_m: float,
+    min_margin: float = MIN_MARGIN,
+    alternatives: int = ALTERNATIVES,
+    fair_radius_m: float = FAIR_RADIUS_M,
 ) -> dict[str, Any]:
-    """The document with every piece placed again from scratch with these settings."""
+    """The document with every piece placed again from scratch with these settings (and its depth
+    scan kept, computed from the run's depth frames unless the document has it already)."""
     import functools
 
     out = copy.deepcopy(doc)
@@ -55,26 +63,35 @@ def replace_doc(
         pieces = [piece_from_doc(d) for d in ps]
         c = cam.scaled_to(run["width"], run["height"]) if run["width"] != cam.width else cam
         depth_of = functools.partial(_read_depth, depth_dir_for(Path(run["video"])))
+        scans: list[np.ndarray | None] = []
         res = place_run(
             spec, grids, pieces, depth_of, float(run["fps"]), c,
-            recheck_cost=recheck_cost, wide_m=wide_m,
+            recheck_cost=recheck_cost, wide_m=wide_m, scans=scans, min_margin=min_margin,
+            alternatives=alternatives, known_scans=[scan_of(d) for d in ps],
+            fair_radius_m=fair_radius_m,
         )  # fmt: skip
-        for d, (pl, ok) in zip(ps, res, strict=True):
+        for d, (pl, ok), scan in zip(ps, res, scans, strict=True):
             d["candidate"] = placement_json(pl)
             d["placement"] = placement_json(pl) if ok else None
             d["status"] = "placed" if ok else "needs points"
+            d["scan"] = None if scan is None else scan_json(scan)
     return out
 
 
+def placement_and_store_options(f: Any) -> Any:
+    """--placement P.json --data STORE, repeatable in pairs (a kept placement file and its store)."""
+    f = click.option(
+        "--data", "datas", multiple=True, required=True,
+        type=click.Path(path_type=Path, file_okay=False, exists=True),
+    )(f)  # fmt: skip
+    return click.option(
+        "--placement", "placements", multiple=True, required=True,
+        type=click.Path(path_type=Path, dir_okay=False, exists=True),
+    )(f)  # fmt: skip
+
+
 @click.command()
-@click.option(
-    "--placement", "placements", multiple=True, required=True,
-    type=click.Path(path_type=Path, dir_okay=False, exists=True),
-)  # fmt: skip
-@click.option(
-    "--data", "datas", multiple=True, required=True,
-    type=click.Path(path_type=Path, file_okay=False, exists=True),
-)  # fmt: skip
+@placement_and_store_options
 def main(placements: tuple[Path, ...], datas: tuple[Path, ...]) -> None:
     from worker.mapping.bench import click_stand_in, score_labels
     from worker.sim.truth import mapping_truth
@@ -93,7 +110,7 @@ def main(placements: tuple[Path, ...], datas: tuple[Path, ...]) -> None:
             doc = replace_doc(spec, doc0, recheck, wide)
             tot["pieces"] += len(doc["pieces"])
             tot["auto"] += sum(d["status"] == "placed" for d in doc["pieces"])
-            tot["clicks"] += click_stand_in(doc, truth, spec, 0)
+            tot["clicks"] += click_stand_in(doc, truth, spec, 0, rechain=False)[0]
             sc = score_labels(doc, truth)
             tot["bad"] += len(sc["misplaced_pieces"])
             errs.append(sc["pos_err_m"])

@@ -51,6 +51,28 @@ function num(v: unknown, digits = 2): string {
   return typeof v === "number" ? v.toFixed(digits) : "–";
 }
 
+const METHOD_WORDS: Record<string, string> = {
+  entrance: "search from the entrance",
+  chain: "search after the previous piece",
+  search: "search of the whole floor",
+  points: "your points",
+  moved: "your drag / turn",
+};
+
+function placedBy(pl: Record<string, unknown>): string {
+  const m = String(pl.method ?? "");
+  const words = METHOD_WORDS[m] ?? m;
+  return typeof pl.chained_from === "string" ? `${words} (${pl.chained_from})` : words;
+}
+
+// After the admin places a piece, the API searches the later pieces of its run again, chained
+// from it: say which ones moved, so the admin knows to look at them.
+function rechainedText(data: unknown): string {
+  const ids = (data as { rechained?: string[] }).rechained ?? [];
+  if (ids.length === 0) return "";
+  return ` Placed from it by the search: ${ids.join(", ")}.`;
+}
+
 export function MappingPage({ id }: { id: string }) {
   const auth = useAuth();
   const admin = can(auth, "setup");
@@ -116,10 +138,11 @@ export function MappingPage({ id }: { id: string }) {
     setOffset([0, 0]);
     if (r.error) setMsg({ error: true, text: errorText(r.error, r.response.status) });
     else {
-      const pl = (r.data as { placement?: { blocked_frac?: number | null; residual_m?: number | null } }).placement ?? {};
+      const pl = (r.data as { placement?: { blocked_frac?: number | null; residual_m?: number | null; scan_m?: number | null } }).placement ?? {};
       const off = typeof pl.blocked_frac === "number" ? `${(100 * pl.blocked_frac).toFixed(0)} %` : "–";
       const res = typeof pl.residual_m === "number" ? `; residual to your points ${num(pl.residual_m)} m` : "";
-      setMsg({ error: false, text: `Piece ${sel.id} ${what}: ${off} of its keyframes off free space${res}.` });
+      const scan = typeof pl.scan_m === "number" ? `, depth ${num(pl.scan_m)} m from the shelves` : "";
+      setMsg({ error: false, text: `Piece ${sel.id} ${what}: ${off} of its keyframes off free space${scan}${res}.${rechainedText(r.data)}` });
       reloadDoc();
     }
   }
@@ -175,7 +198,7 @@ export function MappingPage({ id }: { id: string }) {
     if (r.error) setMsg({ error: true, text: errorText(r.error, r.response.status) });
     else {
       const res = (r.data as { placement?: { residual_m?: number } }).placement?.residual_m;
-      setMsg({ error: false, text: `Piece ${sel.id} placed from your points; residual ${num(res)} m.` });
+      setMsg({ error: false, text: `Piece ${sel.id} placed from your points; residual ${num(res)} m.${rechainedText(r.data)}` });
       reloadDoc();
     }
   }
@@ -292,7 +315,7 @@ export function MappingPage({ id }: { id: string }) {
         {pieces.length > 0 && (
           <table data-testid="pieces">
             <thead>
-              <tr><th>Piece</th><th>Video time</th><th>Keyframes</th><th>Status</th><th>Off free space</th><th>Depth vs shelves (m)</th><th>Margin</th><th>Residual (m)</th><th></th></tr>
+              <tr><th>Piece</th><th>Video time</th><th>Keyframes</th><th>Status</th><th>Placed by</th><th>Off free space</th><th>Depth vs shelves (m)</th><th>Margin</th><th>Residual (m)</th><th></th></tr>
             </thead>
             <tbody>
               {pieces.map((p) => {
@@ -303,6 +326,7 @@ export function MappingPage({ id }: { id: string }) {
                     <td>{fmtNum(p.span_s[0], 1)}–{fmtNum(p.span_s[1], 1)} s</td>
                     <td>{p.keyframes}</td>
                     <td><StatusBadge status={p.status.replace(" ", "_")} /></td>
+                    <td data-testid={`method-${p.id}`}>{p.placement ? placedBy(p.placement as Record<string, unknown>) : "–"}</td>
                     <td data-testid={`blocked-${p.id}`}>{typeof pl.blocked_frac === "number" ? `${(100 * pl.blocked_frac).toFixed(0)} %` : "–"}</td>
                     <td>{num(pl.scan_m)}</td>
                     <td>{pl.margin === "inf" ? "unique" : num(pl.margin)}</td>

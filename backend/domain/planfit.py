@@ -1,0 +1,360 @@
+"""How well a mapped piece fits the floor plan, the search for its best pose, and chaining.
+
+A piece (a metric 2D path from SfM + depth scale, in its own frame) is placed by a rigid transform
+(rotation, translation; the scale comes from depth). A pose is scored by what the store's plan
+says:
+
+* the cart's path must stay in free space (carts cannot pass through gondolas): share of keyframes
+  inside an obstacle grown by ``CART_MARGIN_M``;
+* the depth channel's horizon row, turned into points on the floor (the piece's *scan*), must end
+  on the plan's tall obstacles (shelves, walls): mean distance of those points to the nearest tall
+  obstacle, clipped.
+
+``cost = 2 x blocked share + scan distance``. A pose is accepted when it is good and clearly
+better than any other pose more than a metre away (look-alike aisles).
+
+Shared by the worker, which searches every piece of a new mapping video (`worker/mapping/`), and
+the API, which scores an admin's correction on the spot and searches again, chained from a piece
+the admin placed, the later pieces of its run that were waiting (`rechain_after`). Numpy and
+scipy only.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from scipy.ndimage import distance_transform_edt
+
+from backend.domain.floor import Grid, blocked
+from backend.domain.placement import Piece, Placement, piece_from_doc, placement_json
+from backend.domain.spec import StoreSpec
+
+CELL_M = 0.05
+CART_MARGIN_M = 0.2
+CLIP_M = 0.5
+MAX_BLOCKED = 0.03
+MAX_SCAN_M = 0.22
+MIN_MARGIN = 0.04  # cost gap to the best pose more than a metre away
+# look-alike test where the search spans more than an aisle or two: the poses more than a metre
+# away are refined (this many) before the margin is taken, as the best one is. Along one straight
+# aisle every pose costs the same, so a chained search near its anchor keeps the coarse margin.
+ALTERNATIVES = 0
+FAIR_RADIUS_M = float("inf")  # chained searches wider than this refine their alternatives too
+SCAN_KEEP = 1500  # scan points kept per piece in the placement file (the refinement's sample)
+
+CHAIN_SPEED_MPS = 1.3  # walking pace and a little more
+CHAIN_MAX_RADIUS_M = 10.0  # beyond this the whole floor is searched
+# second look: a chained pose costing more than this is searched again this much wider. Chosen by
+# worker/sweeps/chain_placement.py on the egocart layout's two mapping tours (validation): 2
+# misplaced pieces -> 0, 93 -> 95 of 105 placed without clicks; 0.09-0.12 gave the same result
+CHAIN_RECHECK_COST = 0.10
+CHAIN_WIDE_M = 2.0
+# a chained piece starts facing about where the previous one ended: SfM's first keyframes are
+# loose by a few degrees, and the cart turns at most about 90 deg/s during a break
+CHAIN_TURN_DEG = 25.0
+CHAIN_TURN_DEG_S = 90.0
+
+ADMIN_METHODS = ("points", "moved")
+
+
+@dataclass
+class PlanGrids:
+    grid: Grid
+    blocked: np.ndarray  # [iy, ix] obstacle grown by the cart margin (or off the plan)
+    dist: np.ndarray  # [iy, ix] metres to the nearest tall obstacle edge
+
+    @classmethod
+    def for_spec(cls, spec: StoreSpec, camera_height_m: float | None = None) -> PlanGrids:
+        h = spec.camera_height_m if camera_height_m is None else camera_height_m
+        grid = Grid.for_spec(spec, CELL_M)
+        gx, gy = grid.centres()
+        grown = blocked(spec, gx, gy, CART_MARGIN_M)
+        tall = spec.model_copy(
+            update={"obstacles": [o for o in spec.obstacles if o.height_m > h + 0.05]}
+        )
+        occ = blocked(tall, gx, gy, 0.0)
+        dist = (distance_transform_edt(~occ) + distance_transform_edt(occ)) * CELL_M
+        return cls(grid, grown, dist.astype(np.float32))
+
+    def lookup(self, a: np.ndarray, xs: np.ndarray, ys: np.ndarray, outside: float) -> np.ndarray:
+        ny, nx = a.shape
+        ix = np.floor(xs / CELL_M).astype(np.int64)
+        iy = np.floor(ys / CELL_M).astype(np.int64)
+        ok = (ix >= 0) & (ix < nx) & (iy >= 0) & (iy < ny)
+        out = np.full(xs.shape, outside, np.float32)
+        out[ok] = a[iy[ok], ix[ok]]
+        return out
+
+
+def _rot(th: float) -> np.ndarray:
+    c, s = np.cos(th), np.sin(th)
+    return np.array([[c, -s], [s, c]])
+
+
+def _costs(
+    g: PlanGrids, P: np.ndarray, S: np.ndarray, tx: np.ndarray, ty: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    bx = P[None, :, 0] + tx[:, None]
+    by = P[None, :, 1] + ty[:, None]
+    blk = g.lookup(g.blocked.astype(np.float32), bx, by, 1.0).mean(1)
+    if len(S):
+        sx = S[None, :, 0] + tx[:, None]
+        sy = S[None, :, 1] + ty[:, None]
+        sc = np.minimum(g.lookup(g.dist, sx, sy, CLIP_M), CLIP_M).mean(1)
+    else:
+        sc = np.zeros_like(blk)
+    return 2.0 * blk + sc, blk, sc
+
+
+def _sub(a: np.ndarray, n: int) -> np.ndarray:
+    return a if len(a) <= n else a[np.linspace(0, len(a) - 1, n).astype(np.int64)]
+
+
+def score_pose(
+    g: PlanGrids, xy: np.ndarray, scan: np.ndarray, R: np.ndarray, t: np.ndarray
+) -> tuple[float, float, float]:
+    """(cost, blocked share, scan distance in m) of the piece placed by ``x -> R x + t``, on the
+    same samples the search refines on. ``R`` may hold a scale or a mirror (an admin's fit)."""
+    R, t = np.asarray(R, np.float64), np.asarray(t, np.float64)
+    P = _sub(np.asarray(xy, np.float64), 200) @ R.T
+    S = _sub(np.asarray(scan, np.float64).reshape(-1, 2), SCAN_KEEP) @ R.T
+    c, b, s = _costs(g, P, S, np.array([t[0]]), np.array([t[1]]))
+    return float(c[0]), float(b[0]), float(s[0])
+
+
+def search(
+    g: PlanGrids,
+    xy: np.ndarray,
+    scan: np.ndarray,
+    anchor: tuple[float, float] | None,
+    radius: float,
+    method: str,
+    heading: tuple[float, float] | None = None,
+    uv0: np.ndarray | None = None,
+    alternatives: int = ALTERNATIVES,
+) -> Placement:
+    """Best rigid pose of a piece: its first keyframe within ``radius`` of ``anchor`` (or anywhere).
+
+    ``heading`` = (angle, tolerance) in radians, with ``uv0`` the piece's first heading in its own
+    frame: only turns that put that heading within the tolerance of the angle are tried (a cart
+    cannot turn far in the seconds between two pieces of one run)."""
+    Pc, Sc = _sub(xy, 60), _sub(scan, 300)
+    if anchor is not None:
+        step = 0.1 if radius <= 1.5 else 0.2
+        r = np.arange(-radius, radius + 1e-9, step)
+        dx, dy = np.meshgrid(r, r)
+        keep = dx**2 + dy**2 <= radius**2
+        ox, oy = dx[keep] + anchor[0], dy[keep] + anchor[1]
+    else:
+        gx, gy = g.grid.centres()
+        step = 0.4
+        k = max(1, round(step / CELL_M))
+        sel = ~g.blocked[::k, ::k]
+        ox, oy = gx[::k, ::k][sel], gy[::k, ::k][sel]
+    thetas = np.radians(np.arange(0.0, 360.0, 3.0))
+    if heading is not None and uv0 is not None and heading[1] < np.pi:
+        h0 = float(np.arctan2(uv0[1], uv0[0]))
+        d = np.angle(np.exp(1j * (thetas + h0 - heading[0])))
+        thetas = thetas[np.abs(d) <= heading[1]]
+    best_per_theta = []
+    for th in thetas:
+        R = _rot(th)
+        P, S = Pc @ R.T, Sc @ R.T
+        tx, ty = ox - P[0, 0], oy - P[0, 1]
+        cost, _b, _s = _costs(g, P, S, tx, ty)
+        order = np.argsort(cost)[:3]
+        for i in order:
+            best_per_theta.append((float(cost[i]), float(th), float(tx[i]), float(ty[i])))
+    best_per_theta.sort()
+    # refine the best few coarse poses
+    refined = sorted(_refine(g, xy, scan, *c) for c in best_per_theta[:4])
+    c_ref, th1, tx1, ty1 = refined[0]
+    R1, t1 = _rot(th1), np.array([tx1, ty1])
+    W1 = xy @ R1.T + t1
+    c1, b1, s1 = score_pose(g, xy, scan, R1, t1)
+    # the best pose whose path is more than a metre away from the best one: the look-alike aisle.
+    # Refined like the best one (``alternatives`` of them, each a metre from the others), since
+    # a coarse cost against a refined one overstates the margin: on the demo store a piece in a
+    # look-alike aisle 5.4 m off passed with a margin of 0.057 over the true pose, whose refined
+    # cost was the same as its own.
+    margin = float("inf")
+    alts: list[np.ndarray] = []
+    best_alt = float("inf")
+    for c, th, tx, ty in best_per_theta:
+        W = xy @ _rot(th).T + np.array([tx, ty])
+        if np.mean(np.linalg.norm(W - W1, axis=1)) <= 1.0:
+            continue
+        if alternatives <= 0:
+            best_alt = c
+            break
+        if any(np.mean(np.linalg.norm(W - A, axis=1)) <= 1.0 for A in alts):
+            continue
+        alts.append(W)
+        best_alt = min(best_alt, _refine(g, xy, scan, c, th, tx, ty)[0])
+        if len(alts) >= alternatives:
+            break
+    if math.isfinite(best_alt):
+        margin = best_alt - c_ref
+    return Placement(R1, t1, method, c1, b1, s1, margin)
+
+
+def _refine(
+    g: PlanGrids, xy: np.ndarray, scan: np.ndarray, c0: float, th0: float, tx0: float, ty0: float
+) -> tuple[float, float, float, float]:
+    """A coarse pose refined: turns of +-3 deg in 0.5 deg about its first keyframe, then shifts of
+    up to 0.25 m in 5 cm, on the finer samples; (cost, angle, tx, ty)."""
+    fine_th = th0 + np.radians(np.arange(-3.0, 3.01, 0.5))
+    rr = np.arange(-0.25, 0.251, 0.05)
+    dx, dy = np.meshgrid(rr, rr)
+    best = (c0, th0, tx0, ty0)
+    P0, S0 = _sub(xy, 200), _sub(scan, SCAN_KEEP)
+    first = _rot(th0) @ xy[0] + np.array([tx0, ty0])
+    for th in fine_th:
+        R = _rot(th)
+        P, S = P0 @ R.T, S0 @ R.T
+        # keep the same first-keyframe position while turning, then shift
+        tx = first[0] - P[0, 0] + dx.ravel()
+        ty = first[1] - P[0, 1] + dy.ravel()
+        cost, _b, _s = _costs(g, P, S, tx, ty)
+        i = int(np.argmin(cost))
+        if cost[i] < best[0]:
+            best = (float(cost[i]), float(th), float(tx[i]), float(ty[i]))
+    return best
+
+
+def accepted(p: Placement, min_margin: float = MIN_MARGIN) -> bool:
+    return p.blocked_frac <= MAX_BLOCKED and p.scan_m <= MAX_SCAN_M and p.margin >= min_margin
+
+
+def chain_search(
+    g: PlanGrids,
+    prev: tuple[Piece, Placement],
+    p: Piece,
+    scan: np.ndarray,
+    fps: float,
+    recheck_cost: float = CHAIN_RECHECK_COST,
+    wide_m: float = CHAIN_WIDE_M,
+    min_margin: float = MIN_MARGIN,
+    alternatives: int = ALTERNATIVES,
+    fair_radius_m: float = FAIR_RADIUS_M,
+) -> Placement | None:
+    """Best pose of ``p`` near where the placed piece ``prev`` of the same run was when ``p``
+    starts (as far as a cart rolls in the gap, facing about the same way); None when the gap is
+    too long for that to limit anything (search the whole floor instead)."""
+    pp, ppl = prev
+    # where the previous piece was at this piece's start: its last keyframe, or, where the two
+    # overlap (sub-models of one segment can share keyframes), its keyframe at this piece's start
+    k = min(int(np.searchsorted(pp.frames, p.frames[0])), len(pp.frames) - 1)
+    ends, facings = ppl.apply(pp.xy[k : k + 1], pp.uv[k : k + 1])
+    end, h_end = ends[0], facings[0]
+    gap_s = max(0.0, (p.frames[0] - pp.frames[k]) / fps)
+    # as far as a cart can roll in the gap: a tighter cap put the piece where it could not be,
+    # and a look-alike spot inside the cap passed the checks
+    r = 0.4 + CHAIN_SPEED_MPS * gap_s
+    if r > CHAIN_MAX_RADIUS_M:
+        return None
+    tol = min(np.pi, math.radians(CHAIN_TURN_DEG + CHAIN_TURN_DEG_S * gap_s))
+    anchor = (float(end[0]), float(end[1]))
+    facing = (math.atan2(h_end[1], h_end[0]), tol)
+    alts = alternatives if r > fair_radius_m else 0
+    pl = search(g, p.xy, scan, anchor, r, "chain", facing, p.uv[0], alts)
+    if pl.cost > recheck_cost and wide_m > 0:
+        # a poor fit near the anchor: the previous piece's tail may have drifted (scale creeps
+        # down a long aisle). Look wider; take a clearly better pose there, and leave the piece
+        # to the admin when it is not clear.
+        alts = alternatives if r + wide_m > fair_radius_m else 0
+        wide = search(g, p.xy, scan, anchor, r + wide_m, "chain", facing, p.uv[0], alts)
+        if wide.cost < pl.cost - 1e-6:  # a better pose further off
+            if not accepted(wide, min_margin):  # ... but not a clear one
+                wide.margin = min(wide.margin, 0.0)
+            pl = wide
+    return pl
+
+
+def scan_json(scan: np.ndarray) -> list[list[float]]:
+    """A piece's scan as kept in the placement file: the refinement's sample, to the centimetre."""
+    return np.round(_sub(np.asarray(scan, np.float64).reshape(-1, 2), SCAN_KEEP), 2).tolist()
+
+
+def scan_of(d: dict[str, Any]) -> np.ndarray | None:
+    """The scan a placement file keeps for a piece (None: a file written before scans were kept,
+    or a piece without depth)."""
+    s = d.get("scan")
+    if not s:
+        return None
+    return np.asarray(s, np.float64).reshape(-1, 2)
+
+
+def _placement_of(d: dict[str, Any]) -> Placement | None:
+    pl = d.get("placement")
+    if pl is None:
+        return None
+    nan = float("nan")
+    return Placement(
+        np.asarray(pl["R"], np.float64), np.asarray(pl["t"], np.float64), pl["method"],
+        nan, nan, nan, nan,
+    )  # fmt: skip
+
+
+def rescore(d: dict[str, Any], g: PlanGrids) -> None:
+    """Fill in the plan's cost and depth-against-shelves distance of a piece's current placement
+    (an admin's points or drag), when the placement file keeps the piece's scan."""
+    pl, scan = d.get("placement"), scan_of(d)
+    if pl is None or scan is None:
+        return
+    cost, _b, scan_m = score_pose(g, np.asarray(d["xy"], np.float64), scan, pl["R"], pl["t"])
+    pl["cost"], pl["scan_m"] = round(cost, 4), round(scan_m, 4)
+
+
+def rechain_after(doc: dict[str, Any], piece_id: str, g: PlanGrids) -> list[str]:
+    """After the admin placed ``piece_id``, search again, chained from it, the later pieces of its
+    run up to the next piece the admin placed; returns the ids of the pieces placed anew.
+
+    A chained pose that passes the same acceptance test as at mapping time replaces what the
+    piece had (a wait for points, a whole-floor guess, or a chain from a farther anchor); one that
+    does not leaves the piece as it was. Only anchors placed in this pass are chained from (the
+    admin's piece, then each piece placed anew), so a whole-floor guess is never an anchor.
+    Pieces without a kept scan, and runs without a frame rate, are left as they are."""
+    by_id = {d["id"]: d for d in doc["pieces"]}
+    start = by_id.get(piece_id)
+    if start is None or start.get("placement") is None:
+        return []
+    run_id = start["run_id"]
+    fps = next((float(r["fps"]) for r in doc.get("runs", []) if r["run_id"] == run_id), None)
+    if not fps:
+        return []
+    run = sorted(
+        (d for d in doc["pieces"] if d["run_id"] == run_id), key=lambda d: int(d["frames"][0])
+    )
+    first = int(start["frames"][0])
+    anchor = (piece_from_doc(start), _placement_of(start))
+    anchor_id = piece_id
+    changed: list[str] = []
+    for d in run:
+        if int(d["frames"][0]) <= first or d["id"] == piece_id:
+            continue
+        pl_now = d.get("placement")
+        if pl_now is not None and pl_now.get("method") in ADMIN_METHODS:
+            break  # the admin placed this one: what follows it chains from it
+        scan = scan_of(d)
+        piece = piece_from_doc(d)
+        if scan is None or not math.isfinite(piece.scale):
+            continue
+        assert anchor[1] is not None
+        pl = chain_search(g, (anchor[0], anchor[1]), piece, scan, fps)
+        if pl is None:
+            break  # too long a gap: nothing ties the rest of the run to the admin's piece
+        if not accepted(pl):
+            if d.get("placement") is None:
+                d["candidate"] = placement_json(pl)
+            continue
+        out = placement_json(pl)
+        assert out is not None
+        out["chained_from"] = anchor_id
+        d["placement"], d["candidate"], d["status"] = out, dict(out), "placed"
+        changed.append(d["id"])
+        anchor, anchor_id = (piece, pl), d["id"]
+    return changed
