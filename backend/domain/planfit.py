@@ -41,7 +41,9 @@ MIN_MARGIN = 0.04  # cost gap to the best pose more than a metre away
 # look-alike test where the search spans more than an aisle or two: the poses more than a metre
 # away are refined (this many) before the margin is taken, as the best one is. Along one straight
 # aisle every pose costs the same, so a chained search near its anchor keeps the coarse margin.
-ALTERNATIVES = 0
+# Chosen by worker/sweeps/placement_margin.py on the egocart tour train-00: 6 fewer unanchored
+# placements (46 -> 40), the same 0 misplaced and 21 clicks once clicks chain again
+ALTERNATIVES = 4
 FAIR_RADIUS_M = float("inf")  # chained searches wider than this refine their alternatives too
 SCAN_KEEP = 1500  # scan points kept per piece in the placement file (the refinement's sample)
 
@@ -58,6 +60,14 @@ CHAIN_TURN_DEG = 25.0
 CHAIN_TURN_DEG_S = 90.0
 
 ADMIN_METHODS = ("points", "moved")
+# an admin's piece shorter than this is no anchor for the pieces after it (its heading from two
+# clicks is loose): chosen by worker/sweeps/placement_margin.py on the egocart tour train-00
+RECHAIN_MIN_PATH_M = 2.0
+# a mapping video whose pieces fit the plan (free space, depth on the shelves) for less than this
+# share of their keyframes is not taken as this store's (plan_fit). Chosen by
+# worker/sweeps/plan_fit.py on the egocart tour train-00 (validation): 1.00 on its own plan, 0.68
+# on the crosswise layout's, 0.60 on a random layout's (seed 1); about the middle
+MIN_PLAN_FIT = 0.85
 
 
 @dataclass
@@ -309,15 +319,28 @@ def rescore(d: dict[str, Any], g: PlanGrids) -> None:
     pl["cost"], pl["scan_m"] = round(cost, 4), round(scan_m, 4)
 
 
-def rechain_after(doc: dict[str, Any], piece_id: str, g: PlanGrids) -> list[str]:
+def rechain_after(
+    doc: dict[str, Any],
+    piece_id: str,
+    g: PlanGrids,
+    min_margin: float = MIN_MARGIN,
+    alternatives: int = ALTERNATIVES,
+    fair_radius_m: float = FAIR_RADIUS_M,
+    min_path_m: float = RECHAIN_MIN_PATH_M,
+) -> list[str]:
     """After the admin placed ``piece_id``, search again, chained from it, the later pieces of its
-    run up to the next piece the admin placed; returns the ids of the pieces placed anew.
+    run whose place hung on it; returns the ids of the pieces placed anew.
 
-    A chained pose that passes the same acceptance test as at mapping time replaces what the
-    piece had (a wait for points, a whole-floor guess, or a chain from a farther anchor); one that
-    does not leaves the piece as it was. Only anchors placed in this pass are chained from (the
-    admin's piece, then each piece placed anew), so a whole-floor guess is never an anchor.
-    Pieces without a kept scan, and runs without a frame rate, are left as they are."""
+    Walking forward from the admin's piece: a piece waiting for points, one placed by a
+    whole-floor search (no anchor), or one chained from a piece that moved in this pass is searched
+    again, chained from the last piece placed in this pass (the admin's first). A pose that passes
+    the acceptance test replaces what it had; one that does not leaves a waiting or whole-floor
+    piece as it was and takes back a chained one (its anchor moved, so its place is no longer
+    known). The walk stops at a piece chained from an anchor the admin did not change (the rest of
+    the run stands on it), at the next piece the admin placed, or where the gap is longer than a
+    cart rolls within the chaining radius. Pieces without a kept scan are skipped, and nothing is
+    chained from an admin's piece whose path is shorter than ``min_path_m``: two clicks 0.2 m off
+    on a 1.3 m piece turn it enough to put the next piece 2 m off."""
     by_id = {d["id"]: d for d in doc["pieces"]}
     start = by_id.get(piece_id)
     if start is None or start.get("placement") is None:
@@ -331,30 +354,100 @@ def rechain_after(doc: dict[str, Any], piece_id: str, g: PlanGrids) -> list[str]
     )
     first = int(start["frames"][0])
     anchor = (piece_from_doc(start), _placement_of(start))
-    anchor_id = piece_id
-    changed: list[str] = []
+    assert anchor[1] is not None
+    placed_path = anchor[1].apply(anchor[0].xy, anchor[0].uv)[0]
+    if float(np.linalg.norm(np.diff(placed_path, axis=0), axis=1).sum()) < min_path_m:
+        return []
+    anchor_id, last_placed = piece_id, piece_id
+    moved, changed = {piece_id}, []
     for d in run:
         if int(d["frames"][0]) <= first or d["id"] == piece_id:
             continue
         pl_now = d.get("placement")
-        if pl_now is not None and pl_now.get("method") in ADMIN_METHODS:
+        method = None if pl_now is None else pl_now.get("method")
+        if method in ADMIN_METHODS:
             break  # the admin placed this one: what follows it chains from it
+        # files from before anchors were kept: a chain hangs on the last placed piece before it
+        source = (pl_now or {}).get("chained_from", last_placed) if method == "chain" else None
+        if method not in (None, "search") and source not in moved:
+            break  # its anchor stands: so does the rest of the run
         scan = scan_of(d)
         piece = piece_from_doc(d)
         if scan is None or not math.isfinite(piece.scale):
             continue
         assert anchor[1] is not None
-        pl = chain_search(g, (anchor[0], anchor[1]), piece, scan, fps)
+        pl = chain_search(
+            g, (anchor[0], anchor[1]), piece, scan, fps, min_margin=min_margin,
+            alternatives=alternatives, fair_radius_m=fair_radius_m,
+        )  # fmt: skip
         if pl is None:
             break  # too long a gap: nothing ties the rest of the run to the admin's piece
-        if not accepted(pl):
-            if d.get("placement") is None:
-                d["candidate"] = placement_json(pl)
-            continue
-        out = placement_json(pl)
-        assert out is not None
-        out["chained_from"] = anchor_id
-        d["placement"], d["candidate"], d["status"] = out, dict(out), "placed"
-        changed.append(d["id"])
-        anchor, anchor_id = (piece, pl), d["id"]
+        if accepted(pl, min_margin):
+            out = placement_json(pl)
+            assert out is not None
+            out["chained_from"] = anchor_id
+            d["placement"], d["candidate"], d["status"] = out, dict(out), "placed"
+            changed.append(d["id"])
+            moved.add(d["id"])
+            anchor, anchor_id = (piece, pl), d["id"]
+        elif method == "chain":  # chained from a piece that moved: no longer known
+            d["placement"], d["candidate"], d["status"] = None, placement_json(pl), "needs points"
+            moved.add(d["id"])
+        elif pl_now is None:
+            d["candidate"] = placement_json(pl)
+        if d.get("placement") is not None:
+            last_placed = d["id"]
     return changed
+
+
+def mark_chains(docs: list[dict[str, Any]]) -> None:
+    """Record on each chained placement of a run's pieces (in time order, as ``place_run`` placed
+    them) the piece it was chained from: the last placed piece before it."""
+    last: str | None = None
+    for d in docs:
+        pl = d.get("placement")
+        if pl is None:
+            continue
+        if pl.get("method") == "chain" and last is not None:
+            pl["chained_from"] = last
+        last = d["id"]
+
+
+def plan_fit(doc: dict[str, Any]) -> dict[str, Any]:
+    """How much of a mapped video fits this store's plan at all: the share of the keyframes of its
+    pieces with depth whose best pose found keeps to free space and has its depth end on the
+    shelves (``MAX_BLOCKED``, ``MAX_SCAN_M``), unique or not. A video of this store fits almost
+    everywhere even where a look-alike aisle keeps a piece waiting; a video of another store has
+    no such pose for most of its path."""
+    fit = total = placed = 0
+    for d in doc["pieces"]:
+        pl = d.get("placement") or d.get("candidate")
+        if d.get("scale") is None or pl is None:
+            continue
+        n = len(d["frames"])
+        total += n
+        placed += n * (d.get("placement") is not None)
+        blocked_frac, scan_m = pl.get("blocked_frac"), pl.get("scan_m")
+        if blocked_frac is not None and scan_m is not None:
+            fit += n * (blocked_frac <= MAX_BLOCKED and scan_m <= MAX_SCAN_M)
+    return {
+        "keyframes": total,
+        "share": round(fit / total, 3) if total else None,
+        "placed_share": round(placed / total, 3) if total else None,
+    }
+
+
+def judge_plan_fit(run: dict[str, Any], pieces: list[dict[str, Any]]) -> None:
+    """Record on ``run`` how much of it fits the plan (``plan_fit``), and when too little does
+    (``MIN_PLAN_FIT``: a video of another store, or of this store before a refit), take back what
+    the search placed: those pieces wait for the admin, so nothing of the video trains the store's
+    model unless the admin places it."""
+    fit = plan_fit({"pieces": pieces})
+    run["plan_fit"] = fit["share"]
+    run["fits_plan"] = fit["share"] is None or fit["share"] >= MIN_PLAN_FIT
+    if run["fits_plan"]:
+        return
+    for d in pieces:
+        pl = d.get("placement")
+        if pl is not None and pl.get("method") not in ADMIN_METHODS:
+            d["placement"], d["status"] = None, "needs points"

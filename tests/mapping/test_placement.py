@@ -180,8 +180,9 @@ def test_a_chained_piece_looks_wider_when_the_last_piece_drifted(world) -> None:
 
 def test_the_admins_points_on_one_piece_place_the_next_one_chained_from_it(world) -> None:  # type: ignore[no-untyped-def]
     """Far from the entrance, up a look-alike aisle, SfM breaks twice. The first piece has no
-    anchor and waits for points; the second, searched over the whole floor, lands in another
-    aisle. Once the admin places the first piece with two clicks, the second is searched again
+    anchor and waits for points; the second, searched over the whole floor, waits too (or, with
+    the look-alike margin taken on coarse poses as before 2026-12-20, lands in another aisle 5.4 m
+    off). Once the admin places the first piece with two clicks, the second is searched again
     chained from it (as the store page does) and lands where the cart was."""
     from backend.domain.placement import set_points
     from backend.domain.planfit import rechain_after

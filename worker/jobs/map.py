@@ -76,12 +76,21 @@ def _map(ctx: JobContext) -> None:
     tmp.write_text(json.dumps(doc))
     os.replace(tmp, out)
     pieces = doc["pieces"]
+    run = doc["runs"][0] if doc["runs"] else {}
     summary = {
         "pieces": len(pieces),
         "placed": sum(p["status"] == "placed" for p in pieces),
         "unplaced_spans": len(doc["unplaced_spans"]),
-        "depth": bool(doc["runs"] and doc["runs"][0]["depth"]),
+        "depth": bool(run.get("depth")),
+        "plan_fit": run.get("plan_fit"),
+        "fits_plan": run.get("fits_plan", True),
     }
+    if not summary["fits_plan"]:
+        summary["warning"] = (
+            f"only {100 * (run['plan_fit'] or 0):.0f} % of this video's path fits the plan of "
+            f"store {spec.slug}: is it a video of this store? Its pieces wait for your points and "
+            "train nothing unless you place them."
+        )
     _set_state(url, vid, MappingState.mapped.value, summary=summary)
     ctx.progress(100, "done", force=True)
 

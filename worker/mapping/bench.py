@@ -81,11 +81,13 @@ def click_stand_in(
     spec: Any,
     seed: int,
     rechain: bool = True,
+    **rules: Any,
 ) -> tuple[int, list[str]]:
     """Give every piece the search left unplaced <= 3 noisy ground-truth clicks, in time order;
     returns (clicks, ids of the pieces placed anew by the chained search after a click). With
     ``rechain`` the later pieces of the run are searched again chained from each clicked piece,
-    as the store page and `egocart map points --store-json` do, so they may need no clicks."""
+    as the store page and `egocart map points --store-json` do, so they may need no clicks.
+    ``rules``: a sweep's placement settings for that search (``rechain_after``'s keywords)."""
     from backend.domain.planfit import PlanGrids, rechain_after, rescore
     from worker.mapping.doc import set_points
 
@@ -106,7 +108,7 @@ def click_stand_in(
         clicks += len(pairs)
         if g is not None:
             rescore(p, g)
-            again += rechain_after(doc, p["id"], g)
+            again += rechain_after(doc, p["id"], g, **rules)
     return clicks, again
 
 

@@ -80,7 +80,9 @@ def check_and_cut(
             cuts[int(k) + 1] = "position jump"
     bounds = [0, *sorted(c for c in cuts if 0 < c < len(sub.frames)), len(sub.frames)]
     pieces = []
-    for a, b in itertools.pairwise(bounds):
+    todo = list(itertools.pairwise(bounds))
+    while todo:
+        a, b = todo.pop(0)
         if b - a < min_keyframes:
             why = cuts.get(a, cuts.get(b, "break"))
             dropped.append((int(sub.frames[a]), int(sub.frames[b - 1]) + 1, f"too short ({why})"))
@@ -92,6 +94,20 @@ def check_and_cut(
             float(np.median(part.depth_ratio[ok])) if has_depth and ok.sum() >= 3 else float("nan")
         )
         pxy, puv, ph = project(part, pl, scale if np.isfinite(scale) else 1.0)
+        if np.isfinite(scale):
+            # the same speed limit at the piece's own scale: one degenerate camera far off (its
+            # depth ratio tiny, so the local-scale test above let it pass) put a keyframe 121 km
+            # from the rest of its piece on the egocart tours
+            fast = np.flatnonzero(
+                np.linalg.norm(np.diff(pxy, axis=0), axis=1)
+                > MAX_SPEED_MPS * np.diff(part.frames) / fps + 0.3
+            )
+            if len(fast):
+                for c in fast + 1:
+                    cuts.setdefault(a + int(c), "position jump")
+                inner = [a, *(a + int(c) for c in fast + 1), b]
+                todo[:0] = list(itertools.pairwise(inner))
+                continue
         tilt = np.degrees(
             np.arccos(np.clip(part.up @ pl.normal / np.linalg.norm(part.up, axis=1), -1, 1))
         )

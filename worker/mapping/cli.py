@@ -115,6 +115,12 @@ def run_cmd(
         f"{s['pieces']} pieces, {s['placed']} placed ({100 * s['placed_frame_frac']:.0f}% of frames); "
         f"{s['unplaced_spans']} spans not placed -> {out_path}"
     )
+    for r in doc["runs"]:
+        if not r.get("fits_plan", True):
+            console.print(
+                f"  {r['run_id']}: only {100 * (r['plan_fit'] or 0):.0f} % of its path fits this "
+                "store's plan: is it a video of this store? Its pieces wait for points."
+            )
     for p in doc["pieces"]:
         if p["status"] != "placed":
             console.print(

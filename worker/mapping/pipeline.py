@@ -20,6 +20,8 @@ from backend.domain.planfit import (
     CHAIN_WIDE_M,
     FAIR_RADIUS_M,
     MIN_MARGIN,
+    judge_plan_fit,
+    mark_chains,
     scan_json,
 )
 from backend.domain.spec import StoreSpec
@@ -126,11 +128,15 @@ def map_runs(
         depth_of = functools.partial(_read_depth, depth_dir)
         scans: list[np.ndarray | None] = []
         placed = place_run(spec, grids, run_pieces, depth_of, fps, c, scans=scans)
+        docs: list[dict[str, Any]] = []
         for p, (pl, ok), scan in zip(run_pieces, placed, scans, strict=True):
-            pid = f"{run_id}.{len([q for q in pieces_out if q['run_id'] == run_id])}"
-            pieces_out.append(piece_doc(pid, p, fps, pl, ok, scan))
-            if log:
-                log(f"{pid}: {pieces_out[-1]['status']} {pieces_out[-1]['candidate']}")
+            docs.append(piece_doc(f"{run_id}.{len(docs)}", p, fps, pl, ok, scan))
+        mark_chains(docs)
+        judge_plan_fit(runs[-1], docs)
+        pieces_out += docs
+        if log:
+            for d in docs:
+                log(f"{d['id']}: {d['status']} {d['candidate']}")
     progress("done", 1.0)
     return {
         "version": 1,

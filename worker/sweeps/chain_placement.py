@@ -22,7 +22,14 @@ from typing import Any
 import click
 import numpy as np
 
-from backend.domain.planfit import ALTERNATIVES, FAIR_RADIUS_M, MIN_MARGIN, scan_json, scan_of
+from backend.domain.planfit import (
+    ALTERNATIVES,
+    FAIR_RADIUS_M,
+    MIN_MARGIN,
+    mark_chains,
+    scan_json,
+    scan_of,
+)
 from backend.domain.spec import StoreSpec
 from worker.mapping.camera import Intrinsics
 from worker.mapping.doc import piece_from_doc, placement_json
@@ -75,11 +82,27 @@ def replace_doc(
             d["placement"] = placement_json(pl) if ok else None
             d["status"] = "placed" if ok else "needs points"
             d["scan"] = None if scan is None else scan_json(scan)
+        mark_chains(ps)
     return out
 
 
+def only_runs(doc: dict[str, Any], runs: str) -> dict[str, Any]:
+    """The document cut to these run ids (comma-separated; empty: all), e.g. the validation run."""
+    want = {r.strip() for r in runs.split(",") if r.strip()}
+    if not want:
+        return doc
+    return {
+        **doc,
+        "runs": [r for r in doc["runs"] if r["run_id"] in want],
+        "pieces": [d for d in doc["pieces"] if d["run_id"] in want],
+        "unplaced_spans": [u for u in doc["unplaced_spans"] if u["run_id"] in want],
+    }
+
+
 def placement_and_store_options(f: Any) -> Any:
-    """--placement P.json --data STORE, repeatable in pairs (a kept placement file and its store)."""
+    """--placement P.json --data STORE, repeatable in pairs (a kept placement file and its store),
+    and --runs (only these runs of each: the validation runs)."""
+    f = click.option("--runs", default="", help="Only these run ids (comma-separated).")(f)
     f = click.option(
         "--data", "datas", multiple=True, required=True,
         type=click.Path(path_type=Path, file_okay=False, exists=True),
@@ -92,15 +115,14 @@ def placement_and_store_options(f: Any) -> Any:
 
 @click.command()
 @placement_and_store_options
-def main(placements: tuple[Path, ...], datas: tuple[Path, ...]) -> None:
+def main(placements: tuple[Path, ...], datas: tuple[Path, ...], runs: str) -> None:
     from worker.mapping.bench import click_stand_in, score_labels
     from worker.sim.truth import mapping_truth
 
     stores = []
     for p, d in zip(placements, datas, strict=True):
-        stores.append(
-            (json.loads(p.read_text()), StoreSpec.load(d / "store.json"), mapping_truth(d))
-        )
+        doc = only_runs(json.loads(p.read_text()), runs)
+        stores.append((doc, StoreSpec.load(d / "store.json"), mapping_truth(d)))
     print("recheck  wide  | pieces  by search  misplaced  clicks | labelled  pos mean  p90  max")
     for recheck, wide in SETTINGS:
         tot = {"pieces": 0, "auto": 0, "bad": 0, "clicks": 0}

@@ -19,6 +19,7 @@ it never saw (crosswise), reported in docs/onboarding.md.
 
 from __future__ import annotations
 
+import copy
 import json
 import time
 from pathlib import Path
@@ -28,20 +29,21 @@ import click
 
 from backend.domain.planfit import CHAIN_RECHECK_COST, CHAIN_WIDE_M
 from backend.domain.spec import StoreSpec
-from worker.sweeps.chain_placement import placement_and_store_options, replace_doc
+from worker.sweeps.chain_placement import only_runs, placement_and_store_options, replace_doc
 
 INF = float("inf")
-SETTINGS: list[tuple[int, float, float, bool]] = [
+
+SETTINGS: list[tuple[int, float, float, float | None]] = [
     # (alternatives refined, least margin, chained searches wider than this refine them too,
-    #  chained search again after each click)
-    (0, 0.04, INF, False),  # the rules before this sweep
-    (0, 0.04, INF, True),
-    (4, 0.04, INF, True),  # refined alternatives for the whole-floor search only
-    (4, 0.02, INF, True),
-    (4, 0.04, 4.0, True),
-    (4, 0.04, 2.5, True),
-    (4, 0.02, 2.5, True),
+    #  the chained search again after each click from admin pieces at least this long, None: not
+    #  at all). A whole-floor search takes 10-20 s here and a chained one 1-3 s, so each setting
+    #  costs minutes: few settings, one validation run.
+    (0, 0.04, INF, None),  # the rules before this sweep
+    (0, 0.04, INF, 0.0),  # + the chained search again after each click
+    (0, 0.04, INF, 2.0),  # ... from admin pieces at least 2 m long
+    (4, 0.04, INF, 2.0),  # + refined alternatives for the whole-floor search
 ]
+_PLACED: dict[tuple[int, int, float, float], dict[str, Any]] = {}
 
 
 def run_setting(
@@ -49,20 +51,27 @@ def run_setting(
     alternatives: int,
     min_margin: float,
     fair_radius_m: float,
-    rechain: bool,
+    rechain_min_path_m: float | None,
 ) -> dict[str, Any]:
     from worker.mapping.bench import click_stand_in, score_labels
 
     tot: dict[str, Any] = {"pieces": 0, "by_search": 0, "misplaced": 0, "clicks": 0}
     tot.update({"rechained": 0, "errors": [], "labelled": [], "misplaced_ids": []})
-    for doc0, spec, truth in stores:
-        doc = replace_doc(
-            spec, doc0, CHAIN_RECHECK_COST, CHAIN_WIDE_M, min_margin=min_margin,
-            alternatives=alternatives, fair_radius_m=fair_radius_m,
-        )  # fmt: skip
+    for i, (doc0, spec, truth) in enumerate(stores):
+        key = (i, alternatives, min_margin, fair_radius_m)
+        if key not in _PLACED:  # the same placement rules: placed once, clicked per setting
+            _PLACED[key] = replace_doc(
+                spec, doc0, CHAIN_RECHECK_COST, CHAIN_WIDE_M, min_margin=min_margin,
+                alternatives=alternatives, fair_radius_m=fair_radius_m,
+            )  # fmt: skip
+        doc = copy.deepcopy(_PLACED[key])
         tot["pieces"] += len(doc["pieces"])
         tot["by_search"] += sum(d["status"] == "placed" for d in doc["pieces"])
-        clicks, again = click_stand_in(doc, truth, spec, 0, rechain=rechain)
+        clicks, again = click_stand_in(
+            doc, truth, spec, 0, rechain=rechain_min_path_m is not None, min_margin=min_margin,
+            alternatives=alternatives, fair_radius_m=fair_radius_m,
+            min_path_m=rechain_min_path_m or 0.0,
+        )  # fmt: skip
         tot["clicks"] += clicks
         tot["rechained"] += len(again)
         sc = score_labels(doc, truth)
@@ -76,19 +85,21 @@ def run_setting(
 @click.command()
 @placement_and_store_options
 @click.option("--json", "json_out", type=click.Path(path_type=Path, dir_okay=False))
-def main(placements: tuple[Path, ...], datas: tuple[Path, ...], json_out: Path | None) -> None:
+def main(
+    placements: tuple[Path, ...], datas: tuple[Path, ...], runs: str, json_out: Path | None
+) -> None:
     from worker.mapping.bench import add_scans
     from worker.sim.truth import mapping_truth
 
     stores = []
     for p, d in zip(placements, datas, strict=True):
         spec = StoreSpec.load(d / "store.json")
-        doc = json.loads(p.read_text())
+        doc = only_runs(json.loads(p.read_text()), runs)
         add_scans(doc, spec)  # a file from before scans were kept: once, for every setting
         stores.append((doc, spec, mapping_truth(d)))
     rows = []
     print(
-        "alts  margin  fair r  rechain | pieces  by search  misplaced  clicks  rechained |"
+        "alts  margin  fair r  rechain from (m) | pieces  by search  misplaced  clicks  rechained |"
         " pos mean/p90/max"
     )
     for alternatives, min_margin, fair_radius_m, rechain in SETTINGS:
@@ -100,7 +111,7 @@ def main(placements: tuple[Path, ...], datas: tuple[Path, ...], json_out: Path |
              "fair_radius_m": fair_radius_m, "rechain": rechain, **tot}
         )  # fmt: skip
         print(
-            f"{alternatives:4d} {min_margin:7.2f} {fair_radius_m:7.1f} {rechain!s:>8} |"
+            f"{alternatives:4d} {min_margin:7.2f} {fair_radius_m:7.1f} {rechain!s:>17} |"
             f" {tot['pieces']:6d} {tot['by_search']:10d} {tot['misplaced']:10d}"
             f" {tot['clicks']:7d} {tot['rechained']:10d} | "
             + "  ".join(

@@ -244,7 +244,7 @@ export function MappingPage({ id }: { id: string }) {
         {videos.state === "ok" && videos.data.length > 0 && (
           <table data-testid="mapping-videos">
             <thead>
-              <tr><th>Video</th><th>State</th><th>Depth frames</th><th>Pieces placed</th><th>Error</th></tr>
+              <tr><th>Video</th><th>State</th><th>Depth frames</th><th>Pieces placed</th><th>Fits the plan</th><th>Error</th></tr>
             </thead>
             <tbody>
               {videos.data.map((v) => (
@@ -253,7 +253,8 @@ export function MappingPage({ id }: { id: string }) {
                   <td><StatusBadge status={v.state} /></td>
                   <td>{v.depth_frames}</td>
                   <td>{v.summary ? `${String(v.summary.placed)} of ${String(v.summary.pieces)}` : "–"}</td>
-                  <td>{v.error ?? ""}</td>
+                  <td data-testid={`plan-fit-${v.id}`}>{typeof v.summary?.plan_fit === "number" ? `${(100 * v.summary.plan_fit).toFixed(0)} %` : "–"}</td>
+                  <td>{v.error ?? (typeof v.summary?.warning === "string" ? v.summary.warning : "")}</td>
                 </tr>
               ))}
             </tbody>
