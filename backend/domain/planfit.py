@@ -70,6 +70,22 @@ RECHAIN_MIN_PATH_M = 2.0
 MIN_PLAN_FIT = 0.85
 
 
+@dataclass(frozen=True)
+class PlacementRules:
+    """The settings of the search and the chaining, in one value: the mapping job, the API's
+    re-chaining and the bench use the defaults; a sweep varies them (``worker/sweeps/``)."""
+
+    min_margin: float = MIN_MARGIN
+    alternatives: int = ALTERNATIVES
+    fair_radius_m: float = FAIR_RADIUS_M
+    recheck_cost: float = CHAIN_RECHECK_COST
+    wide_m: float = CHAIN_WIDE_M
+    rechain_min_path_m: float = RECHAIN_MIN_PATH_M
+
+
+RULES = PlacementRules()
+
+
 @dataclass
 class PlanGrids:
     grid: Grid
@@ -245,11 +261,7 @@ def chain_search(
     p: Piece,
     scan: np.ndarray,
     fps: float,
-    recheck_cost: float = CHAIN_RECHECK_COST,
-    wide_m: float = CHAIN_WIDE_M,
-    min_margin: float = MIN_MARGIN,
-    alternatives: int = ALTERNATIVES,
-    fair_radius_m: float = FAIR_RADIUS_M,
+    rules: PlacementRules = RULES,
 ) -> Placement | None:
     """Best pose of ``p`` near where the placed piece ``prev`` of the same run was when ``p``
     starts (as far as a cart rolls in the gap, facing about the same way); None when the gap is
@@ -269,16 +281,17 @@ def chain_search(
     tol = min(np.pi, math.radians(CHAIN_TURN_DEG + CHAIN_TURN_DEG_S * gap_s))
     anchor = (float(end[0]), float(end[1]))
     facing = (math.atan2(h_end[1], h_end[0]), tol)
-    alts = alternatives if r > fair_radius_m else 0
+    alts = rules.alternatives if r > rules.fair_radius_m else 0
     pl = search(g, p.xy, scan, anchor, r, "chain", facing, p.uv[0], alts)
-    if pl.cost > recheck_cost and wide_m > 0:
+    wide_m = rules.wide_m
+    if pl.cost > rules.recheck_cost and wide_m > 0:
         # a poor fit near the anchor: the previous piece's tail may have drifted (scale creeps
         # down a long aisle). Look wider; take a clearly better pose there, and leave the piece
         # to the admin when it is not clear.
-        alts = alternatives if r + wide_m > fair_radius_m else 0
+        alts = rules.alternatives if r + wide_m > rules.fair_radius_m else 0
         wide = search(g, p.xy, scan, anchor, r + wide_m, "chain", facing, p.uv[0], alts)
         if wide.cost < pl.cost - 1e-6:  # a better pose further off
-            if not accepted(wide, min_margin):  # ... but not a clear one
+            if not accepted(wide, rules.min_margin):  # ... but not a clear one
                 wide.margin = min(wide.margin, 0.0)
             pl = wide
     return pl
@@ -323,10 +336,7 @@ def rechain_after(
     doc: dict[str, Any],
     piece_id: str,
     g: PlanGrids,
-    min_margin: float = MIN_MARGIN,
-    alternatives: int = ALTERNATIVES,
-    fair_radius_m: float = FAIR_RADIUS_M,
-    min_path_m: float = RECHAIN_MIN_PATH_M,
+    rules: PlacementRules = RULES,
 ) -> list[str]:
     """After the admin placed ``piece_id``, search again, chained from it, the later pieces of its
     run whose place hung on it; returns the ids of the pieces placed anew.
@@ -339,8 +349,8 @@ def rechain_after(
     known). The walk stops at a piece chained from an anchor the admin did not change (the rest of
     the run stands on it), at the next piece the admin placed, or where the gap is longer than a
     cart rolls within the chaining radius. Pieces without a kept scan are skipped, and nothing is
-    chained from an admin's piece whose path is shorter than ``min_path_m``: two clicks 0.2 m off
-    on a 1.3 m piece turn it enough to put the next piece 2 m off."""
+    chained from an admin's piece whose path is shorter than ``rules.rechain_min_path_m``: two
+    clicks 0.2 m off on a 1.3 m piece turn it enough to put the next piece 2 m off."""
     by_id = {d["id"]: d for d in doc["pieces"]}
     start = by_id.get(piece_id)
     if start is None or start.get("placement") is None:
@@ -356,7 +366,7 @@ def rechain_after(
     anchor = (piece_from_doc(start), _placement_of(start))
     assert anchor[1] is not None
     placed_path = anchor[1].apply(anchor[0].xy, anchor[0].uv)[0]
-    if float(np.linalg.norm(np.diff(placed_path, axis=0), axis=1).sum()) < min_path_m:
+    if float(np.linalg.norm(np.diff(placed_path, axis=0), axis=1).sum()) < rules.rechain_min_path_m:
         return []
     anchor_id, last_placed = piece_id, piece_id
     moved, changed = {piece_id}, []
@@ -376,13 +386,10 @@ def rechain_after(
         if scan is None or not math.isfinite(piece.scale):
             continue
         assert anchor[1] is not None
-        pl = chain_search(
-            g, (anchor[0], anchor[1]), piece, scan, fps, min_margin=min_margin,
-            alternatives=alternatives, fair_radius_m=fair_radius_m,
-        )  # fmt: skip
+        pl = chain_search(g, (anchor[0], anchor[1]), piece, scan, fps, rules)
         if pl is None:
             break  # too long a gap: nothing ties the rest of the run to the admin's piece
-        if accepted(pl, min_margin):
+        if accepted(pl, rules.min_margin):
             out = placement_json(pl)
             assert out is not None
             out["chained_from"] = anchor_id

@@ -7,6 +7,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
+from backend.domain.planfit import PlacementRules
 from tests.mapping.scenes import broken_aisle_run, drive, run_pieces
 from worker.mapping.camera import Intrinsics
 from worker.mapping.checks import Piece, check_and_cut, scale_cuts
@@ -167,7 +168,8 @@ def test_a_chained_piece_looks_wider_when_the_last_piece_drifted(world) -> None:
     a.xy[k0 + 1 :] = a.xy[k0] + (a.xy[k0 + 1 :] - a.xy[k0]) * 2.0
 
     def err(recheck: float, wide: float) -> tuple[bool, float]:
-        pl, ok = place_run(spec, grids, pieces, depth_of, 10.0, CAM, recheck, wide)[1]
+        rules = PlacementRules(recheck_cost=recheck, wide_m=wide)
+        pl, ok = place_run(spec, grids, pieces, depth_of, 10.0, CAM, rules=rules)[1]
         assert pl is not None
         placed, _ = pl.apply(pieces[1].xy, pieces[1].uv)
         return ok, float(np.median(np.linalg.norm(placed - truths[1], axis=1)))

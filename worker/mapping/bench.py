@@ -81,14 +81,14 @@ def click_stand_in(
     spec: Any,
     seed: int,
     rechain: bool = True,
-    **rules: Any,
+    rules: Any = None,
 ) -> tuple[int, list[str]]:
     """Give every piece the search left unplaced <= 3 noisy ground-truth clicks, in time order;
     returns (clicks, ids of the pieces placed anew by the chained search after a click). With
     ``rechain`` the later pieces of the run are searched again chained from each clicked piece,
     as the store page and `egocart map points --store-json` do, so they may need no clicks.
-    ``rules``: a sweep's placement settings for that search (``rechain_after``'s keywords)."""
-    from backend.domain.planfit import PlanGrids, rechain_after, rescore
+    ``rules``: a sweep's ``PlacementRules`` for that search (None: the product's)."""
+    from backend.domain.planfit import RULES, PlanGrids, rechain_after, rescore
     from worker.mapping.doc import set_points
 
     rng = np.random.default_rng(seed)
@@ -108,34 +108,27 @@ def click_stand_in(
         clicks += len(pairs)
         if g is not None:
             rescore(p, g)
-            again += rechain_after(doc, p["id"], g, **rules)
+            again += rechain_after(doc, p["id"], g, rules or RULES)
     return clicks, again
 
 
 def add_scans(doc: dict[str, Any], spec: Any) -> int:
     """Give the pieces of a placement file written before scans were kept their depth scans,
     from the runs' depth frames (as `egocart map` computes them); returns how many were added."""
-    import functools
-
     from backend.domain.planfit import scan_json
     from worker.mapping.camera import Intrinsics
     from worker.mapping.doc import piece_from_doc
-    from worker.mapping.pipeline import depth_dir_for
-    from worker.mapping.placement import scan_points
-    from worker.mapping.reconstruct import _read_depth
+    from worker.mapping.pipeline import depth_dir_for, piece_scan, run_depth
 
     cam = Intrinsics(height_m=spec.camera_height_m)
     runs = {r["run_id"]: r for r in doc["runs"]}
     n = 0
     for d in doc["pieces"]:
         run = runs[d["run_id"]]
-        ddir = depth_dir_for(Path(run["video"]))
-        if d.get("scan") or d.get("scale") is None or ddir is None:
+        if d.get("scan") or d.get("scale") is None or depth_dir_for(Path(run["video"])) is None:
             continue
-        c = cam.scaled_to(run["width"], run["height"]) if run["width"] != cam.width else cam
-        depth_of = functools.partial(_read_depth, ddir)
-        pc = piece_from_doc(d)
-        d["scan"] = scan_json(scan_points(pc.xy, pc.uv, [depth_of(int(f)) for f in pc.frames], c))
+        c, depth_of = run_depth(run, cam)
+        d["scan"] = scan_json(piece_scan(piece_from_doc(d), depth_of, c))
         n += 1
     return n
 

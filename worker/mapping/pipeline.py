@@ -15,11 +15,8 @@ from typing import Any
 import numpy as np
 
 from backend.domain.planfit import (
-    ALTERNATIVES,
-    CHAIN_RECHECK_COST,
-    CHAIN_WIDE_M,
-    FAIR_RADIUS_M,
-    MIN_MARGIN,
+    RULES,
+    PlacementRules,
     judge_plan_fit,
     mark_chains,
     scan_json,
@@ -49,6 +46,24 @@ def depth_dir_for(video: Path) -> Path | None:
     return d if d.is_dir() else None
 
 
+def run_depth(
+    run: dict[str, Any], cam: Intrinsics
+) -> tuple[Intrinsics, Callable[[int], np.ndarray | None]]:
+    """A mapped run's camera (``cam`` scaled to the run's frame size) and its depth frames by
+    frame index (None where the video has no depth beside it), from the run's entry in the
+    placement file."""
+    w, h = int(run["width"]), int(run["height"])
+    c = cam.scaled_to(w, h) if w != cam.width else cam
+    return c, functools.partial(_read_depth, depth_dir_for(Path(run["video"])))
+
+
+def piece_scan(
+    p: Piece, depth_of: Callable[[int], np.ndarray | None], cam: Intrinsics
+) -> np.ndarray:
+    """Where the depth rays of a piece's keyframes end, in the piece's own frame (its *scan*)."""
+    return scan_points(p.xy, p.uv, [depth_of(int(f)) for f in p.frames], cam)
+
+
 def _noop(stage: str, frac: float) -> None:
     pass
 
@@ -75,7 +90,6 @@ def map_runs(
         base = vi / n_total
         progress("keyframes", base)
         kf = select_keyframes(video, work / "keyframes" / run_id, run_id)
-        c = cam.scaled_to(kf.width, kf.height) if kf.width != cam.width else cam
         fps = kf.fps
         runs.append(
             {
@@ -89,6 +103,7 @@ def map_runs(
                 "depth": depth_dir is not None,
             }
         )
+        c, depth_of = run_depth(runs[-1], cam)
         for a, b, why in kf.bad_spans:
             unplaced.append(_span(run_id, a, b, fps, why))
         breaks = [
@@ -125,7 +140,6 @@ def map_runs(
                 k = j + 1
         run_pieces.sort(key=lambda p: int(p.frames[0]))
         progress("place", base + 0.95 / n_total)
-        depth_of = functools.partial(_read_depth, depth_dir)
         scans: list[np.ndarray | None] = []
         placed = place_run(spec, grids, run_pieces, depth_of, fps, c, scans=scans)
         docs: list[dict[str, Any]] = []
@@ -155,13 +169,9 @@ def place_run(
     depth_of: Callable[[int], np.ndarray | None],
     fps: float,
     cam: Intrinsics,
-    recheck_cost: float = CHAIN_RECHECK_COST,
-    wide_m: float = CHAIN_WIDE_M,
     scans: list[np.ndarray | None] | None = None,
-    min_margin: float = MIN_MARGIN,
-    alternatives: int = ALTERNATIVES,
     known_scans: list[np.ndarray | None] | None = None,
-    fair_radius_m: float = FAIR_RADIUS_M,
+    rules: PlacementRules = RULES,
 ) -> list[tuple[Placement | None, bool]]:
     """Place a run's pieces (in time order) on the plan: (best pose found, accepted) per piece.
 
@@ -178,7 +188,7 @@ def place_run(
         if math.isfinite(p.scale):
             known = known_scans[i] if known_scans is not None else None
             if known is None:
-                known = scan_points(p.xy, p.uv, [depth_of(int(f)) for f in p.frames], cam)
+                known = piece_scan(p, depth_of, cam)
             scan = known
             start_s = p.frames[0] / fps
             if prev is None and start_s <= START_WINDOW_S and spec.entrance is not None:
@@ -186,15 +196,12 @@ def place_run(
                 r = min(4.0, ENTRANCE_RADIUS_M + 0.6 * start_s)
                 pl = search(grids, p.xy, known, spec.entrance, r, "entrance", alternatives=0)
             elif prev is not None:
-                pl = chain_search(
-                    grids, prev, p, known, fps, recheck_cost, wide_m, min_margin, alternatives,
-                    fair_radius_m,
-                )  # fmt: skip
+                pl = chain_search(grids, prev, p, known, fps, rules)
             if pl is None:
-                pl = search(grids, p.xy, known, None, 0.0, "search", None, None, alternatives)
+                pl = search(grids, p.xy, known, None, 0.0, "search", None, None, rules.alternatives)
         if scans is not None:
             scans.append(scan)
-        ok = pl is not None and accepted(pl, min_margin)
+        ok = pl is not None and accepted(pl, rules.min_margin)
         if ok:
             assert pl is not None
             prev = (p, pl)
@@ -235,5 +242,6 @@ def _span(run_id: str, a: int, b: int, fps: float, why: str) -> dict[str, Any]:
 
 
 __all__ = [
-    "depth_dir_for", "load_doc", "map_runs", "piece_doc", "piece_from_doc", "place_run", "set_points",
+    "depth_dir_for", "load_doc", "map_runs", "piece_doc", "piece_from_doc", "piece_scan",
+    "place_run", "run_depth", "set_points",
 ]  # fmt: skip

@@ -22,20 +22,12 @@ from typing import Any
 import click
 import numpy as np
 
-from backend.domain.planfit import (
-    ALTERNATIVES,
-    FAIR_RADIUS_M,
-    MIN_MARGIN,
-    mark_chains,
-    scan_json,
-    scan_of,
-)
+from backend.domain.planfit import RULES, PlacementRules, mark_chains, scan_json, scan_of
 from backend.domain.spec import StoreSpec
 from worker.mapping.camera import Intrinsics
 from worker.mapping.doc import piece_from_doc, placement_json
-from worker.mapping.pipeline import depth_dir_for, place_run
+from worker.mapping.pipeline import place_run, run_depth
 from worker.mapping.placement import PlanGrids
-from worker.mapping.reconstruct import _read_depth
 
 SETTINGS: list[tuple[float, float]] = [
     # (re-check when the chained pose costs more than this, widen the search by this many metres)
@@ -49,18 +41,10 @@ SETTINGS: list[tuple[float, float]] = [
 
 
 def replace_doc(
-    spec: StoreSpec,
-    doc: dict[str, Any],
-    recheck_cost: float,
-    wide_m: float,
-    min_margin: float = MIN_MARGIN,
-    alternatives: int = ALTERNATIVES,
-    fair_radius_m: float = FAIR_RADIUS_M,
+    spec: StoreSpec, doc: dict[str, Any], rules: PlacementRules = RULES
 ) -> dict[str, Any]:
-    """The document with every piece placed again from scratch with these settings (and its depth
+    """The document with every piece placed again from scratch with these rules (and its depth
     scan kept, computed from the run's depth frames unless the document has it already)."""
-    import functools
-
     out = copy.deepcopy(doc)
     cam = Intrinsics(height_m=spec.camera_height_m)
     grids = PlanGrids.for_spec(spec, cam.height_m)
@@ -68,14 +52,11 @@ def replace_doc(
         ps = [d for d in out["pieces"] if d["run_id"] == run["run_id"]]
         ps.sort(key=lambda d: d["frames"][0])
         pieces = [piece_from_doc(d) for d in ps]
-        c = cam.scaled_to(run["width"], run["height"]) if run["width"] != cam.width else cam
-        depth_of = functools.partial(_read_depth, depth_dir_for(Path(run["video"])))
+        c, depth_of = run_depth(run, cam)
         scans: list[np.ndarray | None] = []
         res = place_run(
-            spec, grids, pieces, depth_of, float(run["fps"]), c,
-            recheck_cost=recheck_cost, wide_m=wide_m, scans=scans, min_margin=min_margin,
-            alternatives=alternatives, known_scans=[scan_of(d) for d in ps],
-            fair_radius_m=fair_radius_m,
+            spec, grids, pieces, depth_of, float(run["fps"]), c, scans=scans,
+            known_scans=[scan_of(d) for d in ps], rules=rules,
         )  # fmt: skip
         for d, (pl, ok), scan in zip(ps, res, scans, strict=True):
             d["candidate"] = placement_json(pl)
@@ -129,7 +110,7 @@ def main(placements: tuple[Path, ...], datas: tuple[Path, ...], runs: str) -> No
         errs = []
         lab = []
         for doc0, spec, truth in stores:
-            doc = replace_doc(spec, doc0, recheck, wide)
+            doc = replace_doc(spec, doc0, PlacementRules(recheck_cost=recheck, wide_m=wide))
             tot["pieces"] += len(doc["pieces"])
             tot["auto"] += sum(d["status"] == "placed" for d in doc["pieces"])
             tot["clicks"] += click_stand_in(doc, truth, spec, 0, rechain=False)[0]

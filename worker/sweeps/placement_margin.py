@@ -27,7 +27,7 @@ from typing import Any
 
 import click
 
-from backend.domain.planfit import CHAIN_RECHECK_COST, CHAIN_WIDE_M
+from backend.domain.planfit import PlacementRules
 from backend.domain.spec import StoreSpec
 from worker.sweeps.chain_placement import only_runs, placement_and_store_options, replace_doc
 
@@ -57,21 +57,20 @@ def run_setting(
 
     tot: dict[str, Any] = {"pieces": 0, "by_search": 0, "misplaced": 0, "clicks": 0}
     tot.update({"rechained": 0, "errors": [], "labelled": [], "misplaced_ids": []})
+    rules = PlacementRules(
+        min_margin=min_margin, alternatives=alternatives, fair_radius_m=fair_radius_m,
+        rechain_min_path_m=rechain_min_path_m or 0.0,
+    )  # fmt: skip
     for i, (doc0, spec, truth) in enumerate(stores):
         key = (i, alternatives, min_margin, fair_radius_m)
         if key not in _PLACED:  # the same placement rules: placed once, clicked per setting
-            _PLACED[key] = replace_doc(
-                spec, doc0, CHAIN_RECHECK_COST, CHAIN_WIDE_M, min_margin=min_margin,
-                alternatives=alternatives, fair_radius_m=fair_radius_m,
-            )  # fmt: skip
+            _PLACED[key] = replace_doc(spec, doc0, rules)
         doc = copy.deepcopy(_PLACED[key])
         tot["pieces"] += len(doc["pieces"])
         tot["by_search"] += sum(d["status"] == "placed" for d in doc["pieces"])
         clicks, again = click_stand_in(
-            doc, truth, spec, 0, rechain=rechain_min_path_m is not None, min_margin=min_margin,
-            alternatives=alternatives, fair_radius_m=fair_radius_m,
-            min_path_m=rechain_min_path_m or 0.0,
-        )  # fmt: skip
+            doc, truth, spec, 0, rechain=rechain_min_path_m is not None, rules=rules
+        )
         tot["clicks"] += clicks
         tot["rechained"] += len(again)
         sc = score_labels(doc, truth)

@@ -19,7 +19,7 @@ from typing import Any
 
 import click
 
-from backend.domain.planfit import CHAIN_RECHECK_COST, CHAIN_WIDE_M, plan_fit
+from backend.domain.planfit import plan_fit
 from backend.domain.spec import StoreSpec
 from worker.sweeps.chain_placement import only_runs, placement_and_store_options, replace_doc
 
@@ -62,7 +62,7 @@ def main(
                 ],
             }
             for plan_name, spec in plans:
-                placed = replace_doc(spec, one, CHAIN_RECHECK_COST, CHAIN_WIDE_M)
+                placed = replace_doc(spec, one)
                 fit = plan_fit(placed)
                 rows.append({"video": f"{name}:{run['run_id']}", "plan": plan_name,
                              "own": spec is own, **fit})  # fmt: skip
