@@ -34,7 +34,9 @@ class Piece:
 class Placement:
     R: np.ndarray
     t: np.ndarray
-    method: str  # "entrance" | "chain" | "search" | "points" | "moved" (the admin's drag/turn)
+    # "entrance" | "chain" | "chain-back" (before a later piece) | "search" | "points" | "moved"
+    # (the admin's drag/turn)
+    method: str
     cost: float
     blocked_frac: float
     scan_m: float

@@ -15,8 +15,8 @@ better than any other pose more than a metre away (look-alike aisles).
 
 Shared by the worker, which searches every piece of a new mapping video (`worker/mapping/`), and
 the API, which scores an admin's correction on the spot and searches again, chained from a piece
-the admin placed, the later pieces of its run that were waiting (`rechain_after`). Numpy and
-scipy only.
+the admin placed, the pieces of its run, later and earlier, that were waiting (`rechain_after`).
+Numpy and scipy only.
 """
 
 from __future__ import annotations
@@ -271,25 +271,62 @@ def chain_search(
     # overlap (sub-models of one segment can share keyframes), its keyframe at this piece's start
     k = min(int(np.searchsorted(pp.frames, p.frames[0])), len(pp.frames) - 1)
     ends, facings = ppl.apply(pp.xy[k : k + 1], pp.uv[k : k + 1])
-    end, h_end = ends[0], facings[0]
     gap_s = max(0.0, (p.frames[0] - pp.frames[k]) / fps)
+    return _anchored(g, p.xy, p.uv[0], scan, ends[0], facings[0], gap_s, "chain", rules)
+
+
+def chain_search_back(
+    g: PlanGrids,
+    nxt: tuple[Piece, Placement],
+    p: Piece,
+    scan: np.ndarray,
+    fps: float,
+    rules: PlacementRules = RULES,
+) -> Placement | None:
+    """``chain_search`` backwards in time: the best pose of ``p`` whose *last* keyframe is near
+    where the placed later piece ``nxt`` of the same run was when ``p`` ends, facing about the
+    same way (method ``chain-back``). The admin may place any piece first; the waiting pieces
+    before it hang on it as the later ones do."""
+    nq, npl = nxt
+    k = max(int(np.searchsorted(nq.frames, p.frames[-1], side="right")) - 1, 0)
+    starts, facings = npl.apply(nq.xy[k : k + 1], nq.uv[k : k + 1])
+    gap_s = max(0.0, (nq.frames[k] - p.frames[-1]) / fps)
+    # the search ties a piece's first keyframe to the anchor: hand it the path last to first
+    # (a rigid pose does not depend on the order of the points it moves)
+    xy = np.ascontiguousarray(p.xy[::-1])
+    return _anchored(g, xy, p.uv[-1], scan, starts[0], facings[0], gap_s, "chain-back", rules)
+
+
+def _anchored(
+    g: PlanGrids,
+    xy: np.ndarray,
+    uv0: np.ndarray,
+    scan: np.ndarray,
+    at: np.ndarray,
+    heading: np.ndarray,
+    gap_s: float,
+    method: str,
+    rules: PlacementRules,
+) -> Placement | None:
+    """Best pose of a path whose first point is as far from ``at`` as a cart rolls in ``gap_s``,
+    its first heading ``uv0`` about ``heading``; None when that is too far to limit anything."""
     # as far as a cart can roll in the gap: a tighter cap put the piece where it could not be,
     # and a look-alike spot inside the cap passed the checks
     r = 0.4 + CHAIN_SPEED_MPS * gap_s
     if r > CHAIN_MAX_RADIUS_M:
         return None
     tol = min(np.pi, math.radians(CHAIN_TURN_DEG + CHAIN_TURN_DEG_S * gap_s))
-    anchor = (float(end[0]), float(end[1]))
-    facing = (math.atan2(h_end[1], h_end[0]), tol)
+    anchor = (float(at[0]), float(at[1]))
+    facing = (math.atan2(heading[1], heading[0]), tol)
     alts = rules.alternatives if r > rules.fair_radius_m else 0
-    pl = search(g, p.xy, scan, anchor, r, "chain", facing, p.uv[0], alts)
+    pl = search(g, xy, scan, anchor, r, method, facing, uv0, alts)
     wide_m = rules.wide_m
     if pl.cost > rules.recheck_cost and wide_m > 0:
-        # a poor fit near the anchor: the previous piece's tail may have drifted (scale creeps
+        # a poor fit near the anchor: the anchor piece's end may have drifted (scale creeps
         # down a long aisle). Look wider; take a clearly better pose there, and leave the piece
         # to the admin when it is not clear.
         alts = rules.alternatives if r + wide_m > rules.fair_radius_m else 0
-        wide = search(g, p.xy, scan, anchor, r + wide_m, "chain", facing, p.uv[0], alts)
+        wide = search(g, xy, scan, anchor, r + wide_m, method, facing, uv0, alts)
         if wide.cost < pl.cost - 1e-6:  # a better pose further off
             if not accepted(wide, rules.min_margin):  # ... but not a clear one
                 wide.margin = min(wide.margin, 0.0)
@@ -338,7 +375,7 @@ def rechain_after(
     g: PlanGrids,
     rules: PlacementRules = RULES,
 ) -> list[str]:
-    """After the admin placed ``piece_id``, search again, chained from it, the later pieces of its
+    """After the admin placed ``piece_id``, search again, chained from it, the other pieces of its
     run whose place hung on it; returns the ids of the pieces placed anew.
 
     Walking forward from the admin's piece: a piece waiting for points, one placed by a
@@ -348,9 +385,12 @@ def rechain_after(
     piece as it was and takes back a chained one (its anchor moved, so its place is no longer
     known). The walk stops at a piece chained from an anchor the admin did not change (the rest of
     the run stands on it), at the next piece the admin placed, or where the gap is longer than a
-    cart rolls within the chaining radius. Pieces without a kept scan are skipped, and nothing is
-    chained from an admin's piece whose path is shorter than ``rules.rechain_min_path_m``: two
-    clicks 0.2 m off on a 1.3 m piece turn it enough to put the next piece 2 m off."""
+    cart rolls within the chaining radius. Then the same walk backwards in time, from the admin's
+    piece over the pieces before it (``chain_search_back``): the admin may place a long piece
+    first, and the short ones before it follow. Pieces without a kept scan are skipped, and
+    nothing is chained from an admin's piece whose path is shorter than
+    ``rules.rechain_min_path_m``: two clicks 0.2 m off on a 1.3 m piece turn it enough to put the
+    next piece 2 m off."""
     by_id = {d["id"]: d for d in doc["pieces"]}
     start = by_id.get(piece_id)
     if start is None or start.get("placement") is None:
@@ -363,30 +403,49 @@ def rechain_after(
         (d for d in doc["pieces"] if d["run_id"] == run_id), key=lambda d: int(d["frames"][0])
     )
     first = int(start["frames"][0])
-    anchor = (piece_from_doc(start), _placement_of(start))
-    assert anchor[1] is not None
-    placed_path = anchor[1].apply(anchor[0].xy, anchor[0].uv)[0]
+    admin = (piece_from_doc(start), _placement_of(start))
+    assert admin[1] is not None
+    placed_path = admin[1].apply(admin[0].xy, admin[0].uv)[0]
     if float(np.linalg.norm(np.diff(placed_path, axis=0), axis=1).sum()) < rules.rechain_min_path_m:
         return []
-    anchor_id, last_placed = piece_id, piece_id
-    moved, changed = {piece_id}, []
-    for d in run:
-        if int(d["frames"][0]) <= first or d["id"] == piece_id:
-            continue
+    moved: set[str] = {piece_id}
+    changed: list[str] = []
+    later = [d for d in run if int(d["frames"][0]) > first and d["id"] != piece_id]
+    earlier = [d for d in run if int(d["frames"][0]) < first and d["id"] != piece_id]
+    _walk(later, (admin[0], admin[1]), piece_id, g, fps, rules, moved, changed, back=False)
+    _walk(earlier[::-1], (admin[0], admin[1]), piece_id, g, fps, rules, moved, changed, back=True)
+    return changed
+
+
+def _walk(
+    pieces: list[dict[str, Any]],
+    anchor: tuple[Piece, Placement],
+    anchor_id: str,
+    g: PlanGrids,
+    fps: float,
+    rules: PlacementRules,
+    moved: set[str],
+    changed: list[str],
+    back: bool,
+) -> None:
+    """One direction of ``rechain_after``: ``pieces`` in walking order, away from the anchor."""
+    last_placed = anchor_id
+    chained = "chain-back" if back else "chain"
+    for d in pieces:
         pl_now = d.get("placement")
         method = None if pl_now is None else pl_now.get("method")
         if method in ADMIN_METHODS:
-            break  # the admin placed this one: what follows it chains from it
+            break  # the admin placed this one: the pieces beyond it hang on it
         # files from before anchors were kept: a chain hangs on the last placed piece before it
-        source = (pl_now or {}).get("chained_from", last_placed) if method == "chain" else None
+        source = (pl_now or {}).get("chained_from", last_placed) if method == chained else None
         if method not in (None, "search") and source not in moved:
             break  # its anchor stands: so does the rest of the run
         scan = scan_of(d)
         piece = piece_from_doc(d)
         if scan is None or not math.isfinite(piece.scale):
             continue
-        assert anchor[1] is not None
-        pl = chain_search(g, (anchor[0], anchor[1]), piece, scan, fps, rules)
+        find = chain_search_back if back else chain_search
+        pl = find(g, anchor, piece, scan, fps, rules)
         if pl is None:
             break  # too long a gap: nothing ties the rest of the run to the admin's piece
         if accepted(pl, rules.min_margin):
@@ -397,14 +456,13 @@ def rechain_after(
             changed.append(d["id"])
             moved.add(d["id"])
             anchor, anchor_id = (piece, pl), d["id"]
-        elif method == "chain":  # chained from a piece that moved: no longer known
+        elif method == chained:  # chained from a piece that moved: no longer known
             d["placement"], d["candidate"], d["status"] = None, placement_json(pl), "needs points"
             moved.add(d["id"])
         elif pl_now is None:
             d["candidate"] = placement_json(pl)
         if d.get("placement") is not None:
             last_placed = d["id"]
-    return changed
 
 
 def mark_chains(docs: list[dict[str, Any]]) -> None:

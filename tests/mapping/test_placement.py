@@ -210,3 +210,34 @@ def test_the_admins_points_on_one_piece_place_the_next_one_chained_from_it(world
     set_points(doc, "run.1", [(int(f), *truths[1][k]) for k, f in enumerate(pieces[1].frames)])
     assert rechain_after(doc, "run.0", grids) == []
     assert doc["pieces"][1]["placement"]["method"] == "points"
+
+
+def test_the_admins_points_on_a_later_piece_place_the_one_before_it_too(world) -> None:  # type: ignore[no-untyped-def]
+    """The same broken aisle run, but the admin places the second piece first (the store page
+    lets them start anywhere). The first piece, waiting for points, is searched again backwards
+    from it (its last keyframe near where the second piece starts) and lands where the cart was;
+    when the admin then moves the second piece elsewhere, the first follows it."""
+    from backend.domain.placement import set_points
+    from backend.domain.planfit import rechain_after
+
+    spec, planner, grids, rend = world
+    doc, pieces, truths = broken_aisle_run(spec, planner, grids, rend)
+
+    def error(i: int) -> float:
+        pl = doc["pieces"][i]["placement"]
+        placed = pieces[i].xy @ np.asarray(pl["R"]).T + np.asarray(pl["t"])
+        return float(np.linalg.norm(placed - truths[i], axis=1).mean())
+
+    assert doc["pieces"][0]["placement"] is None, "the first piece waits for points"
+    fr = pieces[1].frames
+    set_points(doc, "run.1", [(int(fr[k]), *truths[1][k]) for k in (0, len(fr) - 1)], spec)
+    assert rechain_after(doc, "run.1", grids) == ["run.0"]
+    placed = doc["pieces"][0]["placement"]
+    assert placed["method"] == "chain-back" and placed["chained_from"] == "run.1", placed
+    assert error(0) < 0.15, error(0)
+
+    # the admin's points on the second piece were wrong: 3 m across, into the next aisle. The
+    # first piece follows it (searched again from the moved piece), where it fits the plan too
+    set_points(doc, "run.1", [(int(fr[k]), *(truths[1][k] + [3.0, 0.0])) for k in (0, len(fr) - 1)])
+    assert rechain_after(doc, "run.1", grids) == ["run.0"]
+    assert doc["pieces"][0]["placement"]["chained_from"] == "run.1" and error(0) > 2.0

@@ -54,6 +54,7 @@ function num(v: unknown, digits = 2): string {
 const METHOD_WORDS: Record<string, string> = {
   entrance: "search from the entrance",
   chain: "search after the previous piece",
+  "chain-back": "search before the next piece",
   search: "search of the whole floor",
   points: "your points",
   moved: "your drag / turn",
@@ -65,8 +66,8 @@ function placedBy(pl: Record<string, unknown>): string {
   return typeof pl.chained_from === "string" ? `${words} (${pl.chained_from})` : words;
 }
 
-// After the admin places a piece, the API searches the later pieces of its run again, chained
-// from it: say which ones moved, so the admin knows to look at them.
+// After the admin places a piece, the API searches the pieces of its run that hung on it again,
+// chained from it (later ones and earlier ones): say which ones moved, so the admin looks at them.
 function rechainedText(data: unknown): string {
   const ids = (data as { rechained?: string[] }).rechained ?? [];
   if (ids.length === 0) return "";
