@@ -11,7 +11,10 @@ report is wall seconds per video minute, per stage, the real-time factor, and ho
 With --slots, the same videos also go through real worker processes (`egocart worker
 --concurrency N`), and the report compares total throughput per slot count. With
 --compare-haar, each condition also runs with the face detector used before BlazeFace (three
-Haar cascade passes, worker.sweeps.face_detector), in turns in the same process.
+Haar cascade passes, worker.sweeps.face_detector), and with --compare-decode-ahead decoding in
+turns with the backbone instead of on its own thread (as before round 6, docs/throughput.md),
+in turns in the same process. With --h264-ffmpeg PATH the inputs are H.264 (what real uploads
+are; its decoder runs on threads, MPEG-4's does not), written by that ffmpeg binary.
 """
 
 from __future__ import annotations
@@ -82,6 +85,17 @@ def reencode(src: Path, dest: Path, size: tuple[int, int], seconds: float) -> fl
     return n / fps
 
 
+def to_h264(ffmpeg: Path, src: Path, dest: Path) -> None:
+    """`src` re-encoded as H.264 (what cart cameras and phones record; OpenCV here cannot write
+    it) by an ffmpeg binary built with libx264, e.g. the one the imageio-ffmpeg wheel ships. A
+    measuring aid only: the product never runs it."""
+    cmd = [str(ffmpeg), "-loglevel", "error", "-y", "-i", str(src), "-c:v", "libx264"]
+    cmd += ["-preset", "veryfast", "-crf", "23", "-pix_fmt", "yuv420p", str(dest)]
+    run = subprocess.run(cmd, capture_output=True, text=True, check=False)
+    if run.returncode != 0:
+        raise click.ClickException(f"{ffmpeg} could not write H.264: {run.stderr.strip()[-300:]}")
+
+
 def _scratch(root: Path, store_dir: Path, model_dir: Path, name: str):  # type: ignore[no-untyped-def]
     from backend.core.settings import Settings
     from backend.db.migrate import upgrade
@@ -111,22 +125,40 @@ def _enqueue(settings, slug: str, videos: list[Path]) -> None:  # type: ignore[n
             accept_local_file(db, settings=settings, path=v, store_id=slug, recorded_at=None)
 
 
+# what a run changes against the product's job (--compare-haar, --compare-decode-ahead)
+VARIANTS = {"haar": "BlazeFace / Haar job time", "in turns": "decode ahead / in turns job time"}
+
+
 @contextlib.contextmanager
-def _face_detector(name: str):  # type: ignore[no-untyped-def]
-    """The product's detector, or ("haar") the one used before it, for the jobs run inside."""
+def _variant(name: str):  # type: ignore[no-untyped-def]
+    """The product's job (""), or one thing of it as it was before, for the jobs run inside:
+    "haar", the face detector used before BlazeFace; "in turns", decoding in turns with the
+    backbone instead of on its own thread (``EGOCART_DECODE_AHEAD=0``)."""
     import worker.privacy.faces as faces
 
-    if name == "blazeface":
+    if name == "":
         yield
-        return
-    from worker.sweeps.face_detector import haar_detector
+    elif name == "haar":
+        from worker.sweeps.face_detector import haar_detector
 
-    saved = faces.detect_faces
-    faces.detect_faces = haar_detector()  # type: ignore[assignment]
-    try:
-        yield
-    finally:
-        faces.detect_faces = saved  # type: ignore[assignment]
+        saved = faces.detect_faces
+        faces.detect_faces = haar_detector()  # type: ignore[assignment]
+        try:
+            yield
+        finally:
+            faces.detect_faces = saved  # type: ignore[assignment]
+    elif name == "in turns":
+        before = os.environ.get("EGOCART_DECODE_AHEAD")
+        os.environ["EGOCART_DECODE_AHEAD"] = "0"
+        try:
+            yield
+        finally:
+            if before is None:
+                os.environ.pop("EGOCART_DECODE_AHEAD", None)
+            else:
+                os.environ["EGOCART_DECODE_AHEAD"] = before
+    else:
+        raise ValueError(f"unknown variant {name!r}")
 
 
 def run_jobs_in_process(
@@ -258,6 +290,12 @@ def _loadavg() -> str:
         return "unknown"
 
 
+def _compare(name: str, text: str) -> Any:
+    """A --compare-NAME/--no-compare-NAME flag, off by default."""
+    flag = f"--compare-{name}/--no-compare-{name}"
+    return click.option(flag, default=False, show_default=True, help=text)
+
+
 @click.command("throughput")
 @click.option(
     "--data",
@@ -281,17 +319,18 @@ def _loadavg() -> str:
     default="",
     help="Also time real worker processes at these --concurrency values, e.g. 1,2.",
 )
-@click.option(
-    "--compare-preload/--no-compare-preload",
-    default=False,
-    show_default=True,
-    help="With --slots, also run the workers with EGOCART_JOB_PRELOAD=0.",
+@_compare("preload", "With --slots, also run the workers with EGOCART_JOB_PRELOAD=0.")
+@_compare("haar", "Also run each condition with the former Haar-cascade face detector.")
+@_compare(
+    "decode-ahead",
+    "Also run each condition decoding in turns with the backbone (EGOCART_DECODE_AHEAD=0).",
 )
 @click.option(
-    "--compare-haar/--no-compare-haar",
-    default=False,
-    show_default=True,
-    help="Also run each condition with the former Haar-cascade face detector.",
+    "--h264-ffmpeg",
+    "h264_ffmpeg",
+    type=click.Path(path_type=Path, dir_okay=False, exists=True),
+    default=None,
+    help="Re-encode the inputs as H.264 with this ffmpeg (libx264) instead of MPEG-4 (mp4v).",
 )
 @click.option("--json", "json_out", type=click.Path(path_type=Path, dir_okay=False))
 def bench_throughput(
@@ -304,6 +343,8 @@ def bench_throughput(
     slots: str,
     compare_preload: bool,
     compare_haar: bool,
+    compare_decode_ahead: bool,
+    h264_ffmpeg: Path | None,
     json_out: Path | None,
 ) -> None:
     """Localize-job wall time per video minute and per stage, idle and beside a CPU hog."""
@@ -325,6 +366,7 @@ def bench_throughput(
         "cpus": cpus,
         "loadavg_start": _loadavg(),
         "videos": [str(s) for s in sources],
+        "codec": "h264" if h264_ffmpeg is not None else "mp4v",
         "runs": {},
     }
     root = Path(tempfile.mkdtemp(prefix="egocart-throughput-"))
@@ -334,19 +376,25 @@ def bench_throughput(
         for i, (src, (w, h)) in enumerate(track(jobs, description="re-encoding", console=console)):
             dest = root / "videos" / f"{i:02d}-{w}x{h}.mp4"
             dest.parent.mkdir(parents=True, exist_ok=True)
-            encoded.append((dest, f"{w}x{h}", reencode(src, dest, (w, h), seconds)))
-        detectors = ["blazeface"] + (["haar"] if compare_haar else [])
+            video_s = reencode(src, dest, (w, h), seconds)
+            if h264_ffmpeg is not None:
+                h264 = dest.with_name(f"{dest.stem}-h264.mp4")
+                to_h264(h264_ffmpeg, dest, h264)
+                dest.unlink()
+                dest = h264
+            encoded.append((dest, f"{w}x{h}", video_s))
+        variants = [""] + (["haar"] if compare_haar else [])
+        variants += ["in turns"] if compare_decode_ahead else []
         loads = ["idle"] + (["hog"] if hog else [])
-        # run names: "idle", "hog", and with --compare-haar "idle, haar", "hog, haar"
+        # run names: "idle", "hog", and per variant "idle, haar", "hog, in turns", ...
         runs = [
-            (load, det, load if det == "blazeface" else f"{load}, {det}")
-            for load in loads
-            for det in detectors
+            (load, var, f"{load}, {var}" if var else load) for load in loads for var in variants
         ]
-        for load, det, cond in runs:
-            settings, slug = _scratch(root, data, model_dir, f"data-{cond.replace(', ', '-')}")
+        for load, var, cond in runs:
+            scratch = f"data-{cond.replace(', ', '-').replace(' ', '-')}"
+            settings, slug = _scratch(root, data, model_dir, scratch)
             console.print(f"[bold]{cond}[/]: {len(encoded)} jobs (load {_loadavg()})")
-            with _face_detector(det):
+            with _variant(var):
                 if load == "hog":
                     with cpu_hog(cpus) as pids:
                         console.print(f"  CPU hog: {len(pids)} spinning processes")
@@ -372,8 +420,8 @@ def bench_throughput(
         table.add_column("× real time", justify="right")
         table.add_column("hog / idle", justify="right")
         for size in result["runs"]["idle"]["by_size"]:
-            for load, det, cond in runs:
-                idle_run = "idle" if det == "blazeface" else f"idle, {det}"
+            for load, var, cond in runs:
+                idle_run = f"idle, {var}" if var else "idle"
                 idle = result["runs"][idle_run]["by_size"][size]
                 r = result["runs"][cond]["by_size"][size]
                 ratio = r["wall_s_per_video_minute"] / idle["wall_s_per_video_minute"]
@@ -389,15 +437,16 @@ def bench_throughput(
                 if load != "idle":
                     r["hog_over_idle"] = ratio
         console.print(table)
-        if compare_haar:
+        for var in variants[1:]:
+            key = f"over_{var.replace(' ', '_')}"
             for size in result["runs"]["idle"]["by_size"]:
                 for load in loads:
                     new = result["runs"][load]["by_size"][size]["wall_s_per_video_minute"]
-                    old = result["runs"][f"{load}, haar"]["by_size"][size][
+                    old = result["runs"][f"{load}, {var}"]["by_size"][size][
                         "wall_s_per_video_minute"
                     ]
-                    result["runs"][load]["by_size"][size]["over_haar"] = new / old
-                    console.print(f"{size} {load}: BlazeFace / Haar job time {new / old:.2f}x")
+                    result["runs"][load]["by_size"][size][key] = new / old
+                    console.print(f"{size} {load}: {VARIANTS[var]} {new / old:.2f}x")
         slot_counts = [int(x) for x in slots.split(",") if x.strip()]
         if slot_counts:
             videos = [v for v, _, _ in encoded]

@@ -57,3 +57,37 @@ def test_trajectory_frames_are_the_playback_frames(tmp_path: Path, fps: float, n
     # Each kept image really is that source frame (its grey level encodes the index).
     for i, _t, frame in iter_sampled_frames(video, 3.0):
         assert abs(float(np.median(frame[100:, :, 0])) - (i * 11) % 250) <= 5
+
+
+def test_decoding_ahead_gives_the_same_frames_and_its_errors_and_stops_with_the_caller(
+    tmp_path: Path,
+) -> None:
+    """The localize pass decodes on its own thread: the same frames in the same order, a broken
+    video's error raised in the caller, and a caller that stops early leaves no thread behind."""
+    import threading
+
+    from worker.video.decode import DecodeError, iter_sampled_ahead
+
+    video = tmp_path / "cart.mp4"
+    _write_video(video, 30000 / 1001, 120)
+    plain = [(i, t, f) for i, t, f in iter_sampled_frames(video, 3.0)]
+    ahead = list(iter_sampled_ahead(video, 3.0, lambda f: f[::2, ::2].copy(), depth=2))
+    assert [(i, t) for i, t, _f, _s in ahead] == [(i, t) for i, t, _f in plain]
+    for (_i, _t, f, small), (_, _, f0) in zip(ahead, plain, strict=True):
+        assert np.array_equal(f, f0) and small.shape == (60, 80, 3)
+
+    broken = tmp_path / "broken.mp4"
+    broken.write_bytes(b"not a video at all" * 100)
+    with pytest.raises(DecodeError, match="cannot open"):
+        list(iter_sampled_ahead(broken, 3.0, lambda f: f))
+
+    def fails(f: np.ndarray) -> np.ndarray:
+        raise RuntimeError("prepare failed")
+
+    with pytest.raises(RuntimeError, match="prepare failed"):
+        list(iter_sampled_ahead(video, 3.0, fails))
+
+    it = iter_sampled_ahead(video, 3.0, lambda f: f, depth=1)
+    assert next(it)[0] == 0
+    it.close()  # the caller stops after one frame, the decoder a frame or two ahead
+    assert not [t for t in threading.enumerate() if t.name == "decode-ahead"]

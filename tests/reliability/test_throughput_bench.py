@@ -28,7 +28,7 @@ def test_throughput_bench_on_the_tiny_store(tmp_path: Path) -> None:
             *(sys.executable, "-m", "backend.cli", "bench", "throughput"),
             *("--data", str(store_dir), "--model", str(model_dir), "--videos", "1"),
             *("--sizes", "1280x720", "--seconds", "3", "--slots", "2", "--compare-haar"),
-            "--compare-preload",
+            *("--compare-preload", "--compare-decode-ahead"),
             *("--json", str(out)),
         ],
         env=env,
@@ -40,8 +40,11 @@ def test_throughput_bench_on_the_tiny_store(tmp_path: Path) -> None:
     assert run.returncode == 0, run.stdout + run.stderr
     assert "hog / idle" in run.stdout and "--concurrency" in run.stdout, run.stdout
     result = json.loads(out.read_text())
-    assert set(result["runs"]) == {"idle", "hog", "idle, haar", "hog, haar"}
+    assert set(result["runs"]) == {
+        *("idle", "hog", "idle, haar", "hog, haar", "idle, in turns", "hog, in turns")
+    }
     assert "BlazeFace / Haar job time" in run.stdout
+    assert "decode ahead / in turns job time" in run.stdout
     for cond in result["runs"]:
         by_size = result["runs"][cond]["by_size"]
         assert set(by_size) == {"1280x720"}
@@ -56,6 +59,7 @@ def test_throughput_bench_on_the_tiny_store(tmp_path: Path) -> None:
             assert job["video_s"] == pytest.approx(3.0, abs=0.3)
     assert result["runs"]["hog"]["by_size"]["1280x720"]["hog_over_idle"] > 0
     assert result["runs"]["idle"]["by_size"]["1280x720"]["over_haar"] > 0
+    assert result["runs"]["hog"]["by_size"]["1280x720"]["over_in_turns"] > 0
     assert set(result["slots"]) == {"2", "2, no preload"}
     assert all(s["wall_s"] > 0 for s in result["slots"].values())
     # the bench cleans up after itself: no scratch data dir, no hog left spinning

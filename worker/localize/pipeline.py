@@ -7,8 +7,11 @@ the caller, who knows the session and its start time); `store_id` is the store's
 
 from __future__ import annotations
 
+import contextlib
+import functools
+import os
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from functools import lru_cache
 from pathlib import Path
 
@@ -20,8 +23,9 @@ from backend.domain.trajectory import points_table
 from worker.localize.artifact import load_artifact
 from worker.localize.errors import LocalizationError
 from worker.localize.localizer import Localizer
+from worker.localize.smoother import single_threaded
 from worker.localize.video import resize_for_model
-from worker.video.decode import DecodeError, iter_sampled_frames, open_video
+from worker.video.decode import DecodeError, iter_sampled_ahead, iter_sampled_frames, open_video
 
 ProgressFn = Callable[[float, str], None]
 # Called with (source frame index, seconds, full-resolution BGR frame) for every sampled frame
@@ -54,6 +58,25 @@ def _check_store(store: StoreSpec, model_store: StoreSpec) -> None:
             f"the model was trained for store {model_store.slug!r} with {len(model_store.zones)} zones, "
             f"but store {store.slug!r} has {len(store.zones)}; retrain the store's model"
         )
+
+
+def decode_ahead_enabled() -> bool:
+    """Whether the localize pass decodes on its own thread (``EGOCART_DECODE_AHEAD=0``: in turns
+    with the backbone, as before round 6 of docs/throughput.md; the bench compares both)."""
+    return os.environ.get("EGOCART_DECODE_AHEAD", "1").strip() != "0"
+
+
+def _frames(
+    path: Path, sample_fps: float, input_hw: tuple[int, int], ahead: bool
+) -> Iterator[tuple[int, float, np.ndarray, np.ndarray]]:
+    """(index, seconds, frame, frame resized for the model) of each sampled frame."""
+    if ahead:
+        yield from iter_sampled_ahead(
+            path, sample_fps, functools.partial(resize_for_model, resize_hw=input_hw)
+        )
+        return
+    for i, t, img in iter_sampled_frames(path, sample_fps):
+        yield i, t, img, resize_for_model(img, input_hw)
 
 
 def localize_video_timed(
@@ -93,24 +116,30 @@ def localize_video_timed(
         times["infer"] += time.perf_counter() - s0
 
     t_loop = time.perf_counter()
+    ahead = decode_ahead_enabled()
+    # Decoding on its own thread, the backbone takes one torch thread during the pass: the other
+    # core decodes and blurs faces. Two torch threads beside the decoder made the pass slower
+    # (their fork/join waits for a core the decoder holds; docs/throughput.md, round 6).
+    pass_threads = single_threaded() if ahead else contextlib.nullcontext()
     try:
         cap, fps, total = open_video(Path(video_path))
         cap.release()
-        for i, t, img in iter_sampled_frames(Path(video_path), sample_fps):
-            if on_frame is not None:
-                s0 = time.perf_counter()
-                on_frame(i, t, img)
-                times["frames"] += time.perf_counter() - s0
-            batch.append(resize_for_model(img, loc.art.input_hw))
-            index.append(i)
-            if len(batch) == batch_size:
+        with pass_threads:
+            for i, t, img, small in _frames(Path(video_path), sample_fps, loc.art.input_hw, ahead):
+                if on_frame is not None:
+                    s0 = time.perf_counter()
+                    on_frame(i, t, img)
+                    times["frames"] += time.perf_counter() - s0
+                batch.append(small)
+                index.append(i)
+                if len(batch) == batch_size:
+                    flush()
+                    if total > 0:
+                        progress(min(80.0, 80.0 * i / total), "infer")
+            if batch:
                 flush()
-                if total > 0:
-                    progress(min(80.0, 80.0 * i / total), "infer")
     except DecodeError as exc:
         raise LocalizationError(str(exc)) from exc
-    if batch:
-        flush()
     progress(80.0, "infer")  # also for a video shorter than one batch
     if not index:
         raise LocalizationError(f"video {video_path} has no decodable frames")

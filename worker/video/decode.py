@@ -11,8 +11,11 @@ playback images are the same frames.
 from __future__ import annotations
 
 import math
-from collections.abc import Iterator
+import queue
+import threading
+from collections.abc import Callable, Iterator
 from pathlib import Path
+from typing import Any
 
 import cv2
 import numpy as np
@@ -77,3 +80,61 @@ def iter_sampled_frames(path: Path, sample_fps: float) -> Iterator[tuple[int, fl
             idx += 1
     finally:
         cap.release()
+
+
+def iter_sampled_ahead(
+    path: Path,
+    sample_fps: float,
+    prepare: Callable[[np.ndarray], Any],
+    depth: int = 32,
+) -> Iterator[tuple[int, float, np.ndarray, Any]]:
+    """`iter_sampled_frames` decoded on a background thread, ``depth`` sampled frames ahead of
+    the caller, with ``prepare(frame)`` (e.g. the resize for the model) done there too:
+    (index, seconds, frame, prepared).
+
+    Decoding and the caller's work (the backbone) then run side by side instead of in turns, and
+    neither waits for the other's threads to meet: beside another busy process, a stage whose
+    threads must all be scheduled before it can go on loses more than its share (docs/
+    throughput.md, round 6). OpenCV releases the GIL while it decodes and resizes. An error on
+    the thread (DecodeError included) is raised here, in the caller; a caller that stops early
+    (an exception, a ``break``) stops the thread within one frame."""
+    done = object()
+    q: queue.Queue[Any] = queue.Queue(maxsize=max(1, depth))
+    stop = threading.Event()
+
+    def put(item: Any) -> bool:
+        while not stop.is_set():
+            try:
+                q.put(item, timeout=0.1)
+                return True
+            except queue.Full:
+                continue
+        return False
+
+    def decode() -> None:
+        try:
+            for i, t, frame in iter_sampled_frames(path, sample_fps):
+                if not put((i, t, frame, prepare(frame))):
+                    return
+            put(done)
+        except BaseException as exc:  # handed to the caller, raised there
+            put(_Raised(exc))
+
+    th = threading.Thread(target=decode, name="decode-ahead", daemon=True)
+    th.start()
+    try:
+        while True:
+            item = q.get()
+            if item is done:
+                return
+            if isinstance(item, _Raised):
+                raise item.exc
+            yield item
+    finally:
+        stop.set()
+        th.join()
+
+
+class _Raised:
+    def __init__(self, exc: BaseException) -> None:
+        self.exc = exc
