@@ -11,7 +11,7 @@ import contextlib
 import functools
 import os
 import time
-from collections.abc import Callable, Iterator
+from collections.abc import Callable, Generator
 from functools import lru_cache
 from pathlib import Path
 
@@ -68,7 +68,7 @@ def decode_ahead_enabled() -> bool:
 
 def _frames(
     path: Path, sample_fps: float, input_hw: tuple[int, int], ahead: bool
-) -> Iterator[tuple[int, float, np.ndarray, np.ndarray]]:
+) -> Generator[tuple[int, float, np.ndarray, np.ndarray], None, None]:
     """(index, seconds, frame, frame resized for the model) of each sampled frame."""
     if ahead:
         yield from iter_sampled_ahead(
@@ -124,8 +124,10 @@ def localize_video_timed(
     try:
         cap, fps, total = open_video(Path(video_path))
         cap.release()
-        with pass_threads:
-            for i, t, img, small in _frames(Path(video_path), sample_fps, loc.art.input_hw, ahead):
+        frames = _frames(Path(video_path), sample_fps, loc.art.input_hw, ahead)
+        # closed on the way out, an error included: the decoding thread stops with the pass
+        with pass_threads, contextlib.closing(frames):
+            for i, t, img, small in frames:
                 if on_frame is not None:
                     s0 = time.perf_counter()
                     on_frame(i, t, img)
