@@ -7,7 +7,8 @@ frames and face blurring, inference, smoothing, Parquet hand-off, DB writes), in
 the child's interpreter start and `import torch` (a few seconds a job) are not in these figures;
 --slots measures them too. The same videos run twice in the
 same process: idle, then with a hog of one spinning process per core at normal priority. The
-report is wall seconds per video minute, per stage, the real-time factor, and hog / idle.
+report is wall seconds per video minute, per stage, the real-time factor, and hog / idle. One
+untimed job runs first (the process's first job pays for its first database and Parquet use).
 With --slots, the same videos also go through real worker processes (`egocart worker
 --concurrency N`), and the report compares total throughput per slot count. With
 --compare-haar, each condition also runs with the face detector used before BlazeFace (three
@@ -390,6 +391,11 @@ def bench_throughput(
         runs = [
             (load, var, f"{load}, {var}" if var else load) for load in loads for var in variants
         ]
+        # one untimed job first: the process's first job paid about 1 s more in its probe and
+        # write stages (first database and Parquet use), which fell on the first condition only
+        settings, slug = _scratch(root, data, model_dir, "data-warm-up")
+        console.print(f"warm-up: 1 untimed job (load {_loadavg()})")
+        run_jobs_in_process(settings, slug, [min(encoded, key=lambda e: e[0].stat().st_size)])
         for load, var, cond in runs:
             scratch = f"data-{cond.replace(', ', '-').replace(' ', '-')}"
             settings, slug = _scratch(root, data, model_dir, scratch)

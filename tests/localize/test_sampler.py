@@ -66,7 +66,10 @@ def test_decoding_ahead_gives_the_same_frames_and_its_errors_and_stops_with_the_
     video's error raised in the caller, and a caller that stops early leaves no thread behind."""
     import threading
 
-    from worker.video.decode import DecodeError, iter_sampled_ahead
+    from worker.video.decode import DecodeError, ahead_depth, iter_sampled_ahead
+
+    # at most 128 MB of full frames wait: 32 small ones, 21 at 1080p, never fewer than 4
+    assert (ahead_depth(320, 240), ahead_depth(1920, 1080), ahead_depth(7680, 4320)) == (32, 21, 4)
 
     video = tmp_path / "cart.mp4"
     _write_video(video, 30000 / 1001, 120)

@@ -15,6 +15,7 @@ from collections.abc import Callable, Generator
 from functools import lru_cache
 from pathlib import Path
 
+import cv2
 import numpy as np
 import pyarrow as pa
 
@@ -25,7 +26,13 @@ from worker.localize.errors import LocalizationError
 from worker.localize.localizer import Localizer
 from worker.localize.smoother import single_threaded
 from worker.localize.video import resize_for_model
-from worker.video.decode import DecodeError, iter_sampled_ahead, iter_sampled_frames, open_video
+from worker.video.decode import (
+    DecodeError,
+    ahead_depth,
+    iter_sampled_ahead,
+    iter_sampled_frames,
+    open_video,
+)
 
 ProgressFn = Callable[[float, str], None]
 # Called with (source frame index, seconds, full-resolution BGR frame) for every sampled frame
@@ -67,12 +74,13 @@ def decode_ahead_enabled() -> bool:
 
 
 def _frames(
-    path: Path, sample_fps: float, input_hw: tuple[int, int], ahead: bool
+    path: Path, sample_fps: float, input_hw: tuple[int, int], depth: int, ahead: bool
 ) -> Generator[tuple[int, float, np.ndarray, np.ndarray], None, None]:
-    """(index, seconds, frame, frame resized for the model) of each sampled frame."""
+    """(index, seconds, frame, frame resized for the model) of each sampled frame; decoded up to
+    ``depth`` frames ahead on a thread of its own when ``ahead``."""
     if ahead:
         yield from iter_sampled_ahead(
-            path, sample_fps, functools.partial(resize_for_model, resize_hw=input_hw)
+            path, sample_fps, functools.partial(resize_for_model, resize_hw=input_hw), depth
         )
         return
     for i, t, img in iter_sampled_frames(path, sample_fps):
@@ -123,8 +131,9 @@ def localize_video_timed(
     pass_threads = single_threaded() if ahead else contextlib.nullcontext()
     try:
         cap, fps, total = open_video(Path(video_path))
+        size = (int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT)))
         cap.release()
-        frames = _frames(Path(video_path), sample_fps, loc.art.input_hw, ahead)
+        frames = _frames(Path(video_path), sample_fps, loc.art.input_hw, ahead_depth(*size), ahead)
         # closed on the way out, an error included: the decoding thread stops with the pass
         with pass_threads, contextlib.closing(frames):
             for i, t, img, small in frames:

@@ -82,6 +82,16 @@ def iter_sampled_frames(path: Path, sample_fps: float) -> Iterator[tuple[int, fl
         cap.release()
 
 
+AHEAD_BYTES = 128 * 2**20  # full frames a pass may decode ahead of itself: 21 at 1080p, 5 at 4K
+
+
+def ahead_depth(width: int, height: int, budget: int = AHEAD_BYTES) -> int:
+    """How many sampled BGR frames of this size `iter_sampled_ahead` may hold: the memory budget
+    over one frame's bytes, between 4 and 32 (a worker shares its host)."""
+    frame = max(1, int(width) * int(height) * 3)
+    return max(4, min(32, budget // frame))
+
+
 def iter_sampled_ahead(
     path: Path,
     sample_fps: float,
