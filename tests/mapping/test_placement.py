@@ -4,6 +4,8 @@ a scale jump or a flipped heading inside a sub-model cuts it."""
 
 from __future__ import annotations
 
+from typing import Any
+
 import numpy as np
 import pytest
 
@@ -180,6 +182,15 @@ def test_a_chained_piece_looks_wider_when_the_last_piece_drifted(world) -> None:
     assert e_before > 0.4, e_before
 
 
+def _placed_error(
+    doc: dict[str, Any], pieces: list[Piece], truths: list[np.ndarray], i: int
+) -> float:
+    """Mean distance of piece ``i``'s placed path from where the cart really was."""
+    pl = doc["pieces"][i]["placement"]
+    placed = pieces[i].xy @ np.asarray(pl["R"]).T + np.asarray(pl["t"])
+    return float(np.linalg.norm(placed - truths[i], axis=1).mean())
+
+
 def test_the_admins_points_on_one_piece_place_the_next_one_chained_from_it(world) -> None:  # type: ignore[no-untyped-def]
     """Far from the entrance, up a look-alike aisle, SfM breaks twice. The first piece has no
     anchor and waits for points; the second, searched over the whole floor, waits too (or, with
@@ -193,9 +204,7 @@ def test_the_admins_points_on_one_piece_place_the_next_one_chained_from_it(world
     doc, pieces, truths = broken_aisle_run(spec, planner, grids, rend)
 
     def error(i: int) -> float:
-        pl = doc["pieces"][i]["placement"]
-        placed = pieces[i].xy @ np.asarray(pl["R"]).T + np.asarray(pl["t"])
-        return float(np.linalg.norm(placed - truths[i], axis=1).mean())
+        return _placed_error(doc, pieces, truths, i)
 
     assert doc["pieces"][0]["status"] == "needs points", doc["pieces"][0]["candidate"]
     # the whole-floor search put the second piece in a look-alike aisle (or left it waiting)
@@ -224,9 +233,7 @@ def test_the_admins_points_on_a_later_piece_place_the_one_before_it_too(world) -
     doc, pieces, truths = broken_aisle_run(spec, planner, grids, rend)
 
     def error(i: int) -> float:
-        pl = doc["pieces"][i]["placement"]
-        placed = pieces[i].xy @ np.asarray(pl["R"]).T + np.asarray(pl["t"])
-        return float(np.linalg.norm(placed - truths[i], axis=1).mean())
+        return _placed_error(doc, pieces, truths, i)
 
     assert doc["pieces"][0]["placement"] is None, "the first piece waits for points"
     fr = pieces[1].frames
