@@ -16,6 +16,11 @@ Haar cascade passes, worker.sweeps.face_detector), and with --compare-decode-ahe
 turns with the backbone instead of on its own thread (as before round 6, docs/throughput.md),
 in turns in the same process. With --h264-ffmpeg PATH the inputs are H.264 (what real uploads
 are; its decoder runs on threads, MPEG-4's does not), written by that ffmpeg binary.
+
+With --upload-to-ready (the default), the same videos are also uploaded over HTTP to a real
+`egocart serve` and `egocart worker` (worker/upload_to_ready.py), idle and beside the hog: the
+time from the upload's first byte to the session ready, what a user waits for, split into the
+upload, waiting for the worker, the job (its child's start included) and the ingest.
 """
 
 from __future__ import annotations
@@ -259,6 +264,57 @@ def run_worker(  # type: ignore[no-untyped-def]
     return wall
 
 
+def _upload_to_ready(  # type: ignore[no-untyped-def]
+    console, root: Path, data: Path, model_dir: Path, encoded, loads: list[str], cpus: int
+) -> dict[str, Any]:
+    """Upload -> ready through a real API and worker, per load; prints its table."""
+    from rich.table import Table
+
+    from worker import upload_to_ready as utr
+
+    # the warm-up upload must not be the same bytes as a timed one (uploads dedupe by sha256)
+    small, size, _ = min(encoded, key=lambda e: e[0].stat().st_size)
+    warm_path = root / "videos" / "warm-up.mp4"
+    w, _, h = size.partition("x")
+    warm = (warm_path, size, reencode(small, warm_path, (int(w), int(h)), 0.0))  # decoded again
+    out: dict[str, Any] = {}
+    for load in loads:
+        settings, slug = _scratch(root, data, model_dir, f"data-upload-{load}")
+        console.print(
+            f"[bold]upload to ready, {load}[/]: {len(encoded)} uploads to a real API and worker "
+            f"(load {_loadavg()})"
+        )
+        hog = (lambda: cpu_hog(cpus)) if load == "hog" else None
+        rows = utr.run_through_api(settings, slug, encoded, warm, hog=hog)
+        out[load] = {
+            "uploads": [r.__dict__ | {"per_minute": r.per_minute} for r in rows],
+            "by_size": {
+                size: utr.summary([r for r in rows if r.size == size])
+                for size in dict.fromkeys(r.size for r in rows)
+            },
+        }
+    table = Table(title="upload to ready, real API and worker: seconds per video minute")
+    for col in ("size", "run", *utr.PARTS, "total", "worst video", "× real time", "hog / idle"):
+        table.add_column(col, justify="left" if col in ("size", "run") else "right")
+    for size in out["idle"]["by_size"]:
+        for load in loads:
+            r = out[load]["by_size"][size]
+            ratio = r["s_per_video_minute"] / out["idle"]["by_size"][size]["s_per_video_minute"]
+            if load != "idle":
+                r["hog_over_idle"] = ratio
+            table.add_row(
+                size,
+                load,
+                *[f"{r['parts_s_per_video_minute'][p]:.1f}" for p in utr.PARTS],
+                f"{r['s_per_video_minute']:.1f}",
+                f"{r['worst_s_per_video_minute']:.1f}",
+                f"{r['realtime_factor']:.1f}",
+                f"{ratio:.2f}",
+            )
+    console.print(table)
+    return out
+
+
 def _parse_sizes(text: str) -> list[tuple[int, int]]:
     out = []
     for part in text.split(","):
@@ -333,6 +389,12 @@ def _compare(name: str, text: str) -> Any:
     default=None,
     help="Re-encode the inputs as H.264 with this ffmpeg (libx264) instead of MPEG-4 (mp4v).",
 )
+@click.option(
+    "--upload-to-ready/--no-upload-to-ready",
+    default=True,
+    show_default=True,
+    help="Also upload the videos to a real API and worker and time upload -> ready.",
+)
 @click.option("--json", "json_out", type=click.Path(path_type=Path, dir_okay=False))
 def bench_throughput(
     data: Path,
@@ -346,6 +408,7 @@ def bench_throughput(
     compare_haar: bool,
     compare_decode_ahead: bool,
     h264_ffmpeg: Path | None,
+    upload_to_ready: bool,
     json_out: Path | None,
 ) -> None:
     """Localize-job wall time per video minute and per stage, idle and beside a CPU hog."""
@@ -453,6 +516,10 @@ def bench_throughput(
                     ]
                     result["runs"][load]["by_size"][size][key] = new / old
                     console.print(f"{size} {load}: {VARIANTS[var]} {new / old:.2f}x")
+        if upload_to_ready:
+            result["upload_to_ready"] = _upload_to_ready(
+                console, root, data, model_dir, encoded, loads, cpus
+            )
         slot_counts = [int(x) for x in slots.split(",") if x.strip()]
         if slot_counts:
             videos = [v for v, _, _ in encoded]

@@ -60,6 +60,17 @@ def test_throughput_bench_on_the_tiny_store(tmp_path: Path) -> None:
     assert result["runs"]["hog"]["by_size"]["1280x720"]["hog_over_idle"] > 0
     assert result["runs"]["idle"]["by_size"]["1280x720"]["over_haar"] > 0
     assert result["runs"]["hog"]["by_size"]["1280x720"]["over_in_turns"] > 0
+    # upload -> ready through a real API and worker: every upload became a ready session, and
+    # its parts (upload, waiting for the worker, job, ingest) add up to what the user waited
+    assert "upload to ready" in run.stdout, run.stdout
+    for load in ("idle", "hog"):
+        uploads = result["upload_to_ready"][load]["uploads"]
+        assert [u["status"] for u in uploads] == ["ready"], uploads
+        for u in uploads:
+            assert all(v >= 0 for v in u["parts"].values()), u
+            assert sum(u["parts"].values()) == pytest.approx(u["total_s"], abs=0.05)
+            assert u["parts"]["job"] > 0 and u["parts"]["upload"] > 0
+    assert result["upload_to_ready"]["hog"]["by_size"]["1280x720"]["hog_over_idle"] > 0
     assert set(result["slots"]) == {"2", "2, no preload"}
     assert all(s["wall_s"] > 0 for s in result["slots"].values())
     # the bench cleans up after itself: no scratch data dir, no hog left spinning
