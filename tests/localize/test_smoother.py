@@ -126,3 +126,55 @@ def test_sessions_start_at_the_entrance_when_the_first_frames_say_nothing(store)
     flat = SmootherParams(w_reg=0.0, w_ret=0.0, floor=1.0)  # observations carry no information
     out = SequenceSmoother(grid, flat, dt=1 / 3, entrance=(1.5, 1.5)).run(blank)
     assert np.linalg.norm(out.xy[0] - [1.5, 1.5]) < 1.5
+
+
+def test_a_view_the_index_has_no_twin_of_leans_on_posenet(store, track) -> None:
+    """A shopper stopped facing a shelf: retrieval still returns candidates, here all from the
+    look-alike aisle 4 m away at a low similarity, while PoseNet sees the right aisle. With the
+    store's own similarity range the smoother stays in the right aisle; trusting retrieval as
+    much as for a close twin (the weights training gives: w_ret 0.97) follows it next door."""
+    xy, uv = track
+    rng = np.random.default_rng(5)
+    n = len(xy)
+    k = 3
+    odd = slice(60, 100)  # 13 s along the aisle at y 9.5
+    reg = xy + rng.normal(0, 0.3, xy.shape)
+    cand = xy[:, None, :] + rng.normal(0, 0.2, (n, k, 2))
+    cand[odd] += np.array([0.0, -4.0])  # the aisle at y 5.5, behind the shelf
+    sim = np.tile(np.array([0.93, 0.92, 0.91]), (n, 1))
+    sim[odd] = [0.70, 0.69, 0.69]  # below the store's 5th percentile
+    obs = Observations(
+        reg_xy=reg,
+        reg_uv=uv,
+        zone_prob=np.full((n, 4), 0.25),
+        cand_xy=cand,
+        cand_uv=np.repeat(uv[:, None, :], k, 1),
+        cand_sim=sim,
+    )
+    grid = rasterize(store, 0.5)
+    trained = {"sigma_reg_m": 3.0, "sigma_ret_m": 0.5, "w_reg": 0.03, "w_ret": 0.97}
+    errs = {}
+    for trust in (True, False):
+        params = SmootherParams(**trained, ret_trust=trust, ret_trust_lo=0.74, ret_trust_hi=0.91)
+        out = SequenceSmoother(grid, params, dt=1 / 3).run(obs)
+        errs[trust] = np.linalg.norm(out.xy - xy, axis=1)
+    assert errs[True][odd].mean() < 1.0 < 2.0 < errs[False][odd].mean(), errs
+    # where retrieval has close twins nothing changes (away from that stretch: the track that
+    # went next door needs a few seconds to come back around the shelf's end)
+    fine = np.r_[0:55, 120:n]
+    assert np.allclose(errs[True][fine], errs[False][fine], atol=0.3)
+
+
+def test_a_model_takes_retrievals_trust_range_from_its_own_held_out_frames() -> None:
+    from worker.localize.artifact import ModelArtifact
+
+    stats = {"sim_q5": 0.74, "sim_q50": 0.91}
+    art = ModelArtifact.__new__(ModelArtifact)
+    on = {**SmootherParams().to_dict(), "ret_trust": True}
+    art.config = {"smoother": on, "ood": {"stats": stats}}
+    p = art.smoother_params
+    assert (p.ret_trust_lo, p.ret_trust_hi) == (0.74, 0.91)
+    art.config["smoother"] = SmootherParams().to_dict()  # the default: off, nothing filled
+    assert not art.smoother_params.ret_trust and art.smoother_params.ret_trust_hi == 0.0
+    art.config = {"smoother": on}  # no recorded range (older models): nothing to trust by
+    assert art.smoother_params.ret_trust_hi == 0.0

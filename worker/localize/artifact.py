@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from functools import cached_property
 from pathlib import Path
 from typing import Any
@@ -42,7 +42,14 @@ class ModelArtifact:
 
     @property
     def smoother_params(self) -> SmootherParams:
-        return SmootherParams(**self.config["smoother"])
+        """The smoother's parameters; retrieval's trust range (SmootherParams.ret_trust) comes
+        from the store's own held-out similarities whenever the config does not fix it."""
+        p = SmootherParams(**self.config["smoother"])
+        stats = self.config.get("ood", {}).get("stats", {})
+        if p.ret_trust and p.ret_trust_hi <= p.ret_trust_lo and {"sim_q5", "sim_q50"} <= set(stats):
+            lo, hi = float(stats["sim_q5"]), float(stats["sim_q50"])
+            p = replace(p, ret_trust_lo=lo, ret_trust_hi=hi)
+        return p
 
     @cached_property
     def ood(self) -> OodModel:

@@ -83,6 +83,18 @@ class SmootherParams:
     # entrance_sigma_m of the store's entrance (when the store has one), the rest is uniform.
     entrance_prior: float = 0.5
     entrance_sigma_m: float = 1.5
+    # Retrieval trusted by how alike its best candidate is (off): its share of the emission
+    # moves to PoseNet as the frame's best similarity falls from ret_trust_hi to ret_trust_lo.
+    # Meant for views the index has no twin of (a shopper stopped facing a shelf), where the
+    # candidates come from the look-alike aisle next door. With ret_trust, loading a model
+    # fills lo / hi with the 5th and 50th percentiles of the store's own held-out similarities
+    # (ModelArtifact.smoother_params). Off because the evidence is mixed (2026-12-20,
+    # worker/sweeps/lookalike.py, docs/demo-store-layouts.md): on validation sessions of two
+    # layouts dwell error fell (lshape 12.5 -> 11.8 % and 1.6 -> 0.9 %, egocart 2.3 -> 2.1 %),
+    # but on lshape's validation blocks the position error rose (0.45 -> 0.61 m mean).
+    ret_trust: bool = False
+    ret_trust_lo: float = 0.0
+    ret_trust_hi: float = 0.0
 
     def to_dict(self) -> dict[str, float]:
         return asdict(self)
@@ -213,8 +225,13 @@ class SequenceSmoother:
         uv = np.concatenate([obs.reg_uv[t][None], obs.cand_uv[t]], 0)
         sim = obs.cand_sim[t].astype(np.float64)
         cw = np.exp((sim - sim.max()) / p.retrieval_temperature)
-        cw = cw / cw.sum() * p.w_ret
-        w = torch.from_numpy(np.concatenate([[p.w_reg], cw]).astype(np.float32))
+        w_ret, w_reg = p.w_ret, p.w_reg
+        if p.ret_trust and p.ret_trust_hi > p.ret_trust_lo:
+            span = p.ret_trust_hi - p.ret_trust_lo
+            trust = min(1.0, max(0.0, (float(sim.max()) - p.ret_trust_lo) / span))
+            w_reg, w_ret = w_reg + w_ret * (1.0 - trust), w_ret * trust
+        cw = cw / cw.sum() * w_ret
+        w = torch.from_numpy(np.concatenate([[w_reg], cw]).astype(np.float32))
         sig = torch.tensor([p.sigma_reg_m] + [p.sigma_ret_m] * len(cw))
         kap = torch.tensor([p.kappa_reg] + [p.kappa_ret] * len(cw))
         xy_t = torch.from_numpy(xy.astype(np.float32))
