@@ -11,6 +11,7 @@ import time
 
 import click
 
+from backend.core.processes import stop_processes
 from backend.core.settings import get_settings
 
 
@@ -130,14 +131,7 @@ def demo(prepare_only: bool, preset: str, seed: int) -> None:
     except KeyboardInterrupt:
         pass
     finally:
-        for p in procs:
-            p.terminate()
-        for p in procs:
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+        stop_processes(procs)
 
 
 def another_instance(settings: object, *, check_port: bool = True) -> str | None:

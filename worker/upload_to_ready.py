@@ -62,6 +62,7 @@ def product(settings: Any) -> Iterator[str]:
     """`egocart serve` and `egocart worker` on the scratch data dir; yields the API's URL."""
     import httpx
 
+    from backend.core.processes import stop_processes
     from backend.loadtest.bench import _free_port
 
     port = _free_port()
@@ -90,14 +91,7 @@ def product(settings: Any) -> Iterator[str]:
             time.sleep(0.2)
         yield url
     finally:
-        for p in procs:
-            p.terminate()
-        for p in procs:
-            try:
-                p.wait(timeout=20)
-            except subprocess.TimeoutExpired:
-                p.kill()
-                p.wait()
+        stop_processes(procs)
         log.close()
 
 

@@ -241,6 +241,7 @@ def blocks(data: Path, model_dir: Path, names: tuple[str, ...], cache_dir: Path)
         TrainConfig,
         _cache_path,
         retrieval_embedding,
+        validation_blocks,
         validation_split,
     )
 
@@ -257,11 +258,7 @@ def blocks(data: Path, model_dir: Path, names: tuple[str, ...], cache_dir: Path)
     loc.art = replace(
         loc.art, index=RetrievalIndex(emb[tr], frames.xy[tr], frames.uv[tr], frames.zone[tr])
     )
-    pos_in_run = np.zeros(len(frames), np.int64)
-    for r in np.unique(frames.run):
-        i = np.nonzero(frames.run == r)[0]
-        pos_in_run[i] = np.arange(len(i))
-    block = (pos_in_run // cfg.val_block + frames.run * 7919)[va]
+    block = validation_blocks(frames, va, cfg.val_block)
     dt = frames.step_seconds(1.0 / 3.0)
     base = dict(loc.art.config["smoother"])
     for name in names or tuple(VARIANTS):

@@ -112,6 +112,15 @@ def validation_split(frames: FrameSet, block: int, every: int) -> tuple[np.ndarr
     return np.nonzero(~val)[0], np.nonzero(val)[0]
 
 
+def validation_blocks(frames: FrameSet, va: np.ndarray, block: int) -> np.ndarray:
+    """The block id of each validation frame `va` (validation_split's blocks, run by run)."""
+    pos_in_run = np.zeros(len(frames), np.int64)
+    for r in np.unique(frames.run):
+        i = np.nonzero(frames.run == r)[0]
+        pos_in_run[i] = np.arange(len(i))
+    return (pos_in_run // block + frames.run * 7919)[va]
+
+
 def extract_features(
     extractor: FeatureExtractor,
     frames: FrameSet,
@@ -287,11 +296,7 @@ def _fit_calibration(
     art = replace(load_artifact(out_dir), index=idx_tr)
     loc = Localizer(art, extractor)
     loc.calibration = None
-    pos_in_run = np.zeros(len(frames), np.int64)
-    for r in np.unique(frames.run):
-        i = np.nonzero(frames.run == r)[0]
-        pos_in_run[i] = np.arange(len(i))
-    block = (pos_in_run // cfg.val_block + frames.run * 7919)[va]
+    block = validation_blocks(frames, va, cfg.val_block)
     dt = frames.step_seconds(1.0 / 3.0)
     confs, hits = [], []
     held_zone: list[np.ndarray] = []
