@@ -20,7 +20,9 @@ are; its decoder runs on threads, MPEG-4's does not), written by that ffmpeg bin
 With --upload-to-ready (the default), the same videos are also uploaded over HTTP to a real
 `egocart serve` and `egocart worker` (worker/upload_to_ready.py), idle and beside the hog: the
 time from the upload's first byte to the session ready, what a user waits for, split into the
-upload, waiting for the worker, the job (its child's start included) and the ingest.
+upload, waiting for the worker, the job (its child's start included) and the ingest. Each load's
+uploads run right after its in-process runs (idle, then beside the hog), so the idle uploads never
+follow a hog run.
 """
 
 from __future__ import annotations
@@ -264,35 +266,42 @@ def run_worker(  # type: ignore[no-untyped-def]
     return wall
 
 
-def _upload_to_ready(  # type: ignore[no-untyped-def]
-    console, root: Path, data: Path, model_dir: Path, encoded, loads: list[str], cpus: int
+def _warm_upload(root: Path, encoded):  # type: ignore[no-untyped-def]
+    """The untimed first upload: the smallest input decoded and written again, because uploads
+    dedupe by sha256 and the same bytes would not run a job."""
+    small, size, _ = min(encoded, key=lambda e: e[0].stat().st_size)
+    warm_path = root / "videos" / "warm-up.mp4"
+    w, _, h = size.partition("x")
+    return (warm_path, size, reencode(small, warm_path, (int(w), int(h)), 0.0))
+
+
+def _upload_run(  # type: ignore[no-untyped-def]
+    console, root: Path, data: Path, model_dir: Path, encoded, load: str, cpus: int, warm
 ) -> dict[str, Any]:
-    """Upload -> ready through a real API and worker, per load; prints its table."""
+    """Upload -> ready through a real API and worker, idle or beside the hog."""
+    from worker import upload_to_ready as utr
+
+    settings, slug = _scratch(root, data, model_dir, f"data-upload-{load}")
+    console.print(
+        f"[bold]upload to ready, {load}[/]: {len(encoded)} uploads to a real API and worker "
+        f"(load {_loadavg()})"
+    )
+    hog = (lambda: cpu_hog(cpus)) if load == "hog" else None
+    rows = utr.run_through_api(settings, slug, encoded, warm, hog=hog)
+    return {
+        "uploads": [r.__dict__ | {"per_minute": r.per_minute} for r in rows],
+        "by_size": {
+            size: utr.summary([r for r in rows if r.size == size])
+            for size in dict.fromkeys(r.size for r in rows)
+        },
+    }
+
+
+def _upload_table(console, out: dict[str, Any], loads: list[str]) -> None:  # type: ignore[no-untyped-def]
     from rich.table import Table
 
     from worker import upload_to_ready as utr
 
-    # the warm-up upload must not be the same bytes as a timed one (uploads dedupe by sha256)
-    small, size, _ = min(encoded, key=lambda e: e[0].stat().st_size)
-    warm_path = root / "videos" / "warm-up.mp4"
-    w, _, h = size.partition("x")
-    warm = (warm_path, size, reencode(small, warm_path, (int(w), int(h)), 0.0))  # decoded again
-    out: dict[str, Any] = {}
-    for load in loads:
-        settings, slug = _scratch(root, data, model_dir, f"data-upload-{load}")
-        console.print(
-            f"[bold]upload to ready, {load}[/]: {len(encoded)} uploads to a real API and worker "
-            f"(load {_loadavg()})"
-        )
-        hog = (lambda: cpu_hog(cpus)) if load == "hog" else None
-        rows = utr.run_through_api(settings, slug, encoded, warm, hog=hog)
-        out[load] = {
-            "uploads": [r.__dict__ | {"per_minute": r.per_minute} for r in rows],
-            "by_size": {
-                size: utr.summary([r for r in rows if r.size == size])
-                for size in dict.fromkeys(r.size for r in rows)
-            },
-        }
     table = Table(title="upload to ready, real API and worker: seconds per video minute")
     for col in ("size", "run", *utr.PARTS, "total", "worst video", "× real time", "hog / idle"):
         table.add_column(col, justify="left" if col in ("size", "run") else "right")
@@ -312,7 +321,6 @@ def _upload_to_ready(  # type: ignore[no-untyped-def]
                 f"{ratio:.2f}",
             )
     console.print(table)
-    return out
 
 
 def _parse_sizes(text: str) -> list[tuple[int, int]]:
@@ -459,6 +467,8 @@ def bench_throughput(
         settings, slug = _scratch(root, data, model_dir, "data-warm-up")
         console.print(f"warm-up: 1 untimed job (load {_loadavg()})")
         run_jobs_in_process(settings, slug, [min(encoded, key=lambda e: e[0].stat().st_size)])
+        uploads: dict[str, Any] = {}
+        warm_upload = _warm_upload(root, encoded) if upload_to_ready else None
         for load, var, cond in runs:
             scratch = f"data-{cond.replace(', ', '-').replace(' ', '-')}"
             settings, slug = _scratch(root, data, model_dir, scratch)
@@ -479,6 +489,12 @@ def bench_throughput(
                 "by_size": per_size,
                 "loadavg_end": _loadavg(),
             }
+            # each load's uploads right after its in-process runs (idle, then beside the hog), so
+            # that the idle uploads never follow a hog run
+            if upload_to_ready and var == variants[-1]:
+                uploads[load] = _upload_run(
+                    console, root, data, model_dir, encoded, load, cpus, warm_upload
+                )
         table = Table(title="localize job: wall seconds per video minute (lower is better)")
         table.add_column("size")
         table.add_column("run")
@@ -517,9 +533,8 @@ def bench_throughput(
                     result["runs"][load]["by_size"][size][key] = new / old
                     console.print(f"{size} {load}: {VARIANTS[var]} {new / old:.2f}x")
         if upload_to_ready:
-            result["upload_to_ready"] = _upload_to_ready(
-                console, root, data, model_dir, encoded, loads, cpus
-            )
+            result["upload_to_ready"] = uploads
+            _upload_table(console, uploads, loads)
         slot_counts = [int(x) for x in slots.split(",") if x.strip()]
         if slot_counts:
             videos = [v for v, _, _ in encoded]

@@ -8,6 +8,8 @@ product's default poll intervals; an uploader signs in, uploads each video as th
 (multipart POST /api/videos) and polls its session until it is ready. Per video: upload (the
 POST), waiting for the worker (created -> the job's started_at), the job (started_at ->
 finished_at) and ingest (finished_at -> the session seen ready), from one clock (this machine's).
+The ingest can load a trajectory before the worker has recorded its job's end; the job's part
+then ends when the session was seen ready and the ingest's part is 0.
 """
 
 from __future__ import annotations
@@ -114,21 +116,28 @@ def signed_in_uploader(settings: Any, url: str) -> Any:
     return client
 
 
-def _job_times(settings: Any, session_id: str) -> tuple[float, float]:
-    """(started, finished) of the session's localize job, as Unix times."""
+def _job_times(settings: Any, session_id: str, wait_s: float = 30.0) -> tuple[float, float]:
+    """(started, finished) of the session's localize job, as Unix times.
+
+    The session can be ready before its job is: the API's ingest loop may load the trajectory
+    the job child wrote before the worker has recorded the job's end, so this waits for it."""
     from sqlalchemy import select
 
     from backend.db.session import session_scope
     from backend.jobs.models import Job
 
-    with session_scope(settings.sqlalchemy_url, writes=False) as db:
-        job = db.execute(
-            select(Job).where(Job.session_id == session_id).order_by(Job.id.desc())
-        ).scalar_one()
-        started, finished = job.started_at, job.finished_at
-    if started is None or finished is None:
-        raise click.ClickException(f"session {session_id}: its job has no start or end time")
-    return _unix(started), _unix(finished)
+    deadline = time.monotonic() + wait_s
+    while True:
+        with session_scope(settings.sqlalchemy_url, writes=False) as db:
+            job = db.execute(
+                select(Job).where(Job.session_id == session_id).order_by(Job.id.desc())
+            ).scalar_one()
+            started, finished = job.started_at, job.finished_at
+        if started is not None and finished is not None:
+            return _unix(started), _unix(finished)
+        if time.monotonic() > deadline:
+            raise click.ClickException(f"session {session_id}: its job has no end time")
+        time.sleep(POLL_S)
 
 
 def _unix(ts: datetime) -> float:
@@ -163,11 +172,13 @@ def upload_and_wait(
     if status == "failed":
         raise click.ClickException(f"{path.name}: the session failed: {session.get('error')}")
     started, finished = _job_times(settings, sid)
+    # the ingest may beat the worker's record of the job's end: the job then ends at "ready"
+    end = min(finished, seen)
     parts = {
         "upload": posted - t0,
         "waiting for the worker": started - posted,
-        "job": finished - started,
-        "ingest": seen - finished,
+        "job": end - started,
+        "ingest": seen - end,
     }
     return UploadTiming(path.name, size, video_s, status, seen - t0, parts)
 
