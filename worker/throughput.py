@@ -233,17 +233,11 @@ def run_worker(  # type: ignore[no-untyped-def]
     settings, slug: str, videos: list[Path], concurrency: int, *, preload: bool = True
 ) -> float:
     """Wall seconds for a real `egocart worker --concurrency N` to finish every video's job."""
+    from worker.upload_to_ready import product_env
+
     _enqueue(settings, slug, videos)
-    env = dict(os.environ)
-    env.update(
-        {
-            "EGOCART_DATA_DIR": str(settings.data_dir),
-            "DATABASE_URL": "",
-            "EGOCART_KEEP_RAW_VIDEOS_DAYS": "1",
-            "EGOCART_JOB_POLL_SECONDS": "0.2",
-            "EGOCART_JOB_PRELOAD": "1" if preload else "0",
-        }
-    )
+    env = product_env(settings)
+    env.update({"EGOCART_JOB_POLL_SECONDS": "0.2", "EGOCART_JOB_PRELOAD": "1" if preload else "0"})
     t0 = time.perf_counter()
     cmd = [sys.executable, "-m", "backend.cli", "worker", "--exit-when-idle"]
     subprocess.run(

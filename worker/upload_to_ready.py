@@ -6,10 +6,11 @@ child's start, the job, and the API's ingest loop loading the trajectory into Du
 too). Here a real `egocart serve` and a real `egocart worker` run on a scratch data dir, with the
 product's default poll intervals; an uploader signs in, uploads each video as the browser does
 (multipart POST /api/videos) and polls its session until it is ready. Per video: upload (the
-POST), waiting for the worker (created -> the job's started_at), the job (started_at ->
+POST), waiting for the worker (the POST's answer -> the job's started_at), the job (started_at ->
 finished_at) and ingest (finished_at -> the session seen ready), from one clock (this machine's).
-The ingest can load a trajectory before the worker has recorded its job's end; the job's part
-then ends when the session was seen ready and the ingest's part is 0.
+The ingest can load a trajectory before the worker has recorded its job's end (the job's part
+then ends when the session was seen ready), and the worker can claim a job before the POST's
+answer arrives (the job's part then starts at that answer): no part is ever negative.
 """
 
 from __future__ import annotations
@@ -47,7 +48,8 @@ class UploadTiming:
         return self.total_s / (self.video_s / 60.0)
 
 
-def _env(settings: Any) -> dict[str, str]:
+def product_env(settings: Any) -> dict[str, str]:
+    """The environment of the product's processes on a scratch data dir (SQLite there)."""
     env = dict(os.environ)
     env.update(
         {
@@ -69,7 +71,7 @@ def product(settings: Any) -> Iterator[str]:
 
     port = _free_port()
     cli = [sys.executable, "-m", "backend.cli"]
-    env = _env(settings)
+    env = product_env(settings)
     log = open(settings.data_dir / "product.log", "ab")  # noqa: SIM115  (closed below)
     procs = [
         subprocess.Popen(
@@ -172,12 +174,14 @@ def upload_and_wait(
     if status == "failed":
         raise click.ClickException(f"{path.name}: the session failed: {session.get('error')}")
     started, finished = _job_times(settings, sid)
-    # the ingest may beat the worker's record of the job's end: the job then ends at "ready"
-    end = min(finished, seen)
+    # the worker may claim the job before the POST's answer arrives, and the ingest may beat
+    # the worker's record of the job's end: the job's part is clamped to [posted, seen]
+    begin = min(max(started, posted), seen)
+    end = max(min(finished, seen), begin)
     parts = {
         "upload": posted - t0,
-        "waiting for the worker": started - posted,
-        "job": end - started,
+        "waiting for the worker": begin - posted,
+        "job": end - begin,
         "ingest": seen - end,
     }
     return UploadTiming(path.name, size, video_s, status, seen - t0, parts)
