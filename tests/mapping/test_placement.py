@@ -248,3 +248,40 @@ def test_the_admins_points_on_a_later_piece_place_the_one_before_it_too(world) -
     set_points(doc, "run.1", [(int(fr[k]), *(truths[1][k] + [3.0, 0.0])) for k in (0, len(fr) - 1)])
     assert rechain_after(doc, "run.1", grids) == ["run.0"]
     assert doc["pieces"][0]["placement"]["chained_from"] == "run.1" and error(0) > 2.0
+
+
+def _pitched_sub(n: int, pitch_deg: np.ndarray, flip: int, far: int, far_m: float) -> SubModel:
+    """Cameras driving along x at 0.1 units a keyframe (depth scale 2: 0.2 m), facing +x, each
+    pitched down by ``pitch_deg``, facing -x from keyframe ``flip`` on; keyframe ``far`` is a
+    degenerate camera ``far_m`` units away along the sub-model's mean up vector."""
+    Rs = []
+    for i, p in enumerate(np.radians(pitch_deg)):
+        s = -1.0 if i >= flip else 1.0
+        f = np.array([s * np.cos(p), 0.0, -np.sin(p)])  # optical axis, tilted down by p
+        down = np.array([s * np.sin(p), 0.0, -np.cos(p)])  # image down, perpendicular to it
+        Rs.append(np.stack([np.cross(down, f), down, f]))
+    R = np.array(Rs)
+    C = np.c_[np.arange(n) * 0.1, np.zeros(n), np.zeros(n)]
+    up = np.einsum("nij,i->nj", R, np.array([0.0, -1.0, 0.0])).mean(0)
+    C[far] += far_m * up / np.linalg.norm(up)
+    return SubModel(np.arange(n) * 3, C, R, np.full(n, 2.0), np.full(n, 50), 0.5)
+
+
+def test_a_camera_far_off_along_the_floor_normal_is_cut_at_the_piece_own_scale() -> None:
+    """On the egocart tours one degenerate camera passed the speed test on its whole sub-model and
+    put a keyframe 121 km from the rest of its piece. One way that happens: a camera far off along
+    the floor's normal hardly moves in the whole sub-model's top view, but the piece it ends up in
+    (the rest cut off at a turn) has a slightly different floor plane, and in that top view it is
+    kilometres from its neighbours. The same speed test at the piece's own plane and scale drops
+    it (without that test this fails: a 4.6 km step)."""
+    n = 60
+    pitch = np.r_[np.zeros(40), np.full(20, 8.0)]  # the last 20 keyframes look down a little
+    sub = _pitched_sub(n, pitch, flip=40, far=15, far_m=5e4)  # ... and are cut off at a flip
+    pieces, dropped = check_and_cut("run", sub, fps=10.0)
+    assert pieces, dropped
+    for p in pieces:
+        steps = np.linalg.norm(np.diff(p.xy, axis=0), axis=1)
+        limit = 2.0 * np.diff(p.frames) / 10.0 + 0.3
+        assert (steps <= limit).all(), (p.frames[np.argmax(steps - limit)], steps.max())
+        assert 15 * 3 not in p.frames  # the far camera is in no piece
+    assert sum(len(p.frames) for p in pieces) >= n - 10, dropped  # and little else is lost
