@@ -60,6 +60,10 @@ BENCHES: dict[str, tuple[str, str]] = {
         "worker.mapping.bench:bench_onboarding",
         "Labels from mapping videos (no poses) vs hidden ground truth.",
     ),
+    "placement": (
+        "worker.mapping.placement_bench:bench_placement",
+        "Placement search seconds: the fast cost path vs plain per-point lookups, same poses.",
+    ),
 }
 
 

@@ -22,7 +22,9 @@ Numpy and scipy only.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -91,6 +93,9 @@ class PlanGrids:
     grid: Grid
     blocked: np.ndarray  # [iy, ix] obstacle grown by the cart margin (or off the plan)
     dist: np.ndarray  # [iy, ix] metres to the nearest tall obstacle edge
+    # the two cost terms as flat float32 tables with a one-cell border of their value off the
+    # plan (made on first use): the search's lookups are then one integer gather per point
+    _tables: tuple[np.ndarray, np.ndarray] | None = field(default=None, init=False, repr=False)
 
     @classmethod
     def for_spec(cls, spec: StoreSpec, camera_height_m: float | None = None) -> PlanGrids:
@@ -114,6 +119,16 @@ class PlanGrids:
         out[ok] = a[iy[ok], ix[ok]]
         return out
 
+    def tables(self) -> tuple[np.ndarray, np.ndarray]:
+        """(blocked share, scan distance clipped at ``CLIP_M``) per cell, flat, bordered."""
+        if self._tables is None:
+            blk = np.pad(self.blocked.astype(np.float32), 1, constant_values=1.0)
+            dst = np.pad(
+                np.minimum(self.dist, CLIP_M).astype(np.float32), 1, constant_values=CLIP_M
+            )
+            self._tables = (blk.ravel(), dst.ravel())
+        return self._tables
+
 
 def _rot(th: float) -> np.ndarray:
     c, s = np.cos(th), np.sin(th)
@@ -133,6 +148,79 @@ def _costs(
     else:
         sc = np.zeros_like(blk)
     return 2.0 * blk + sc, blk, sc
+
+
+def _lattice(t: np.ndarray) -> np.ndarray | None:
+    """Whole-cell steps of each translation from the first, or None when they are not."""
+    k = np.rint((t - t[0]) / CELL_M)
+    return k.astype(np.int32) if np.allclose(k * CELL_M, t - t[0], atol=1e-6) else None
+
+
+def _gather(
+    g: PlanGrids,
+    table: np.ndarray,
+    Q: np.ndarray,
+    t0: tuple[float, float],
+    kx: np.ndarray,
+    ky: np.ndarray,
+) -> np.ndarray:
+    """Mean of ``table`` over the points ``Q`` moved by ``t0`` plus (kx, ky) cells, per move."""
+    ny, nx = g.blocked.shape
+    qx = np.floor((Q[:, 0] + t0[0]) / CELL_M).astype(np.int32)
+    qy = np.floor((Q[:, 1] + t0[1]) / CELL_M).astype(np.int32)
+    ix = qx[None, :] + kx[:, None]
+    iy = qy[None, :] + ky[:, None]
+    np.clip(ix, -1, nx, out=ix)
+    np.clip(iy, -1, ny, out=iy)
+    iy += 1
+    iy *= nx + 2
+    iy += ix
+    iy += 1
+    return table.take(iy).mean(1)
+
+
+def _best_costs(
+    g: PlanGrids, P: np.ndarray, S: np.ndarray, tx: np.ndarray, ty: np.ndarray, keep: int
+) -> np.ndarray:
+    """The costs of ``_costs`` where they can be among the ``keep`` lowest, +inf elsewhere.
+
+    Translations on a lattice of whole cells (every search's are) need no float arithmetic per
+    point: a point's cell is its cell at the first translation plus the lattice step. The path
+    term is taken for every pose first; the scan term (5 times the points) only for the poses
+    whose path term alone does not already rule them out (``cost >= 2 x blocked``)."""
+    kx, ky = _lattice(tx), _lattice(ty)
+    if _REFERENCE or kx is None or ky is None:
+        return _costs(g, P, S, tx, ty)[0]
+    blk_t, dst_t = g.tables()
+    t0 = (float(tx[0]), float(ty[0]))
+    lower = 2.0 * _gather(g, blk_t, P, t0, kx, ky)
+    if not len(S):
+        return lower
+    cost = np.full(len(tx), np.inf)
+    order = np.argsort(lower, kind="stable")
+    first = order[: max(keep, 32)]
+    cost[first] = lower[first] + _gather(g, dst_t, S, t0, kx[first], ky[first])
+    bound = np.partition(cost[first], keep - 1)[keep - 1] if len(first) >= keep else np.inf
+    rest = order[len(first) :]
+    rest = rest[lower[rest] <= bound]
+    if len(rest):
+        cost[rest] = lower[rest] + _gather(g, dst_t, S, t0, kx[rest], ky[rest])
+    return cost
+
+
+_REFERENCE = False
+
+
+@contextmanager
+def reference_costs() -> Iterator[None]:
+    """Inside the block every search scores every pose with the plain per-point lookups
+    (``PlanGrids.lookup``): the baseline `egocart bench placement` times the fast path against."""
+    global _REFERENCE
+    before, _REFERENCE = _REFERENCE, True
+    try:
+        yield
+    finally:
+        _REFERENCE = before
 
 
 def _sub(a: np.ndarray, n: int) -> np.ndarray:
@@ -190,8 +278,8 @@ def search(
         R = _rot(th)
         P, S = Pc @ R.T, Sc @ R.T
         tx, ty = ox - P[0, 0], oy - P[0, 1]
-        cost, _b, _s = _costs(g, P, S, tx, ty)
-        order = np.argsort(cost)[:3]
+        cost = _best_costs(g, P, S, tx, ty, 3)
+        order = np.argsort(cost, kind="stable")[:3]
         for i in order:
             best_per_theta.append((float(cost[i]), float(th), float(tx[i]), float(ty[i])))
     best_per_theta.sort()
@@ -244,7 +332,7 @@ def _refine(
         # keep the same first-keyframe position while turning, then shift
         tx = first[0] - P[0, 0] + dx.ravel()
         ty = first[1] - P[0, 1] + dy.ravel()
-        cost, _b, _s = _costs(g, P, S, tx, ty)
+        cost = _best_costs(g, P, S, tx, ty, 1)
         i = int(np.argmin(cost))
         if cost[i] < best[0]:
             best = (float(cost[i]), float(th), float(tx[i]), float(ty[i]))

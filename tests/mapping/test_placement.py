@@ -285,3 +285,44 @@ def test_a_camera_far_off_along_the_floor_normal_is_cut_at_the_piece_own_scale()
         assert (steps <= limit).all(), (p.frames[np.argmax(steps - limit)], steps.max())
         assert 15 * 3 not in p.frames  # the far camera is in no piece
     assert sum(len(p.frames) for p in pieces) >= n - 10, dropped  # and little else is lost
+
+
+def test_the_fast_search_chooses_the_poses_the_plain_lookups_choose(world) -> None:  # type: ignore[no-untyped-def]
+    """The search's fast cost path (whole-cell gathers, the scan term only where the path term
+    leaves a pose in the running) is the same search: the same costs where it computes them, the
+    same poses chosen, over the whole floor and chained."""
+    from backend.domain import planfit
+    from worker.sim.store import aisle_centre_x
+
+    _spec, planner, grids, rend = world
+    x = aisle_centre_x(4)
+    smp = drive(planner, (x, 6.0), np.pi / 2, [[(x, 11.0)]])
+    _truth, lxy, luv, depths = _piece(smp, rend, th=2.5, shift=(-3.0, 4.0))
+    scan = scan_points(lxy, luv, depths, CAM)
+
+    def both() -> list[Any]:
+        return [
+            planfit.search(grids, lxy, scan, None, 0.0, "search"),
+            planfit.search(grids, lxy, scan, (x + 0.3, 5.8), 2.0, "chain", (1.7, 0.6), luv[0]),
+        ]
+
+    with planfit.reference_costs():
+        plain = both()
+    fast = both()
+    for a, b in zip(plain, fast, strict=True):
+        assert np.array_equal(a.R, b.R) and np.array_equal(a.t, b.t), (a, b)
+        assert (a.cost, a.margin) == (b.cost, b.margin)
+    rng = np.random.default_rng(1)
+    P, S = planfit._sub(lxy, 60), planfit._sub(scan, 300)
+    gx, gy = grids.grid.centres()
+    ox, oy = gx[::8, ::8].ravel(), gy[::8, ::8].ravel()  # free or not, on the plan or off it
+    for _ in range(20):
+        R = planfit._rot(rng.uniform(0, 2 * np.pi))
+        tx, ty = ox + rng.uniform(-9, 9), oy + rng.uniform(-9, 9)
+        full = planfit._costs(grids, P @ R.T, S @ R.T, tx, ty)[0]
+        best = planfit._best_costs(grids, P @ R.T, S @ R.T, tx, ty, 3)
+        known = np.isfinite(best)
+        assert np.array_equal(best[known], full[known])
+        assert np.array_equal(
+            np.argsort(full, kind="stable")[:3], np.argsort(best, kind="stable")[:3]
+        )
