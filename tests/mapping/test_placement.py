@@ -4,6 +4,7 @@ a scale jump or a flipped heading inside a sub-model cuts it."""
 
 from __future__ import annotations
 
+import copy
 from typing import Any
 
 import numpy as np
@@ -326,3 +327,38 @@ def test_the_fast_search_chooses_the_poses_the_plain_lookups_choose(world) -> No
         assert np.array_equal(
             np.argsort(full, kind="stable")[:3], np.argsort(best, kind="stable")[:3]
         )
+
+
+def test_the_bench_admin_who_starts_with_the_longest_piece_gets_the_one_before_it_chained_back(
+    world,
+) -> None:  # type: ignore[no-untyped-def]
+    """`egocart bench onboarding`'s admin stand-in, ``longest_first``: on the broken aisle run
+    with its first piece cut short, the admin clicks the longer second piece first, and the first
+    is placed by the backward walk from it (no clicks of its own); in time order the first piece
+    is clicked and the second is chained forward from it."""
+    from worker.mapping.bench import click_stand_in
+
+    spec, planner, grids, rend = world
+    doc, pieces, truths = broken_aisle_run(spec, planner, grids, rend)
+    first = doc["pieces"][0]
+    keep = len(first["frames"]) * 2 // 3  # the last two thirds: shorter than the second piece
+    for k in ("frames", "xy", "uv"):
+        first[k] = first[k][-keep:]
+    assert len(first["frames"]) < len(doc["pieces"][1]["frames"])
+    n = int(max(int(p.frames[-1]) for p in pieces)) + 1
+    tx, ty = np.full(n, np.nan), np.full(n, np.nan)
+    for p, t in zip(pieces, truths, strict=True):
+        tx[p.frames], ty[p.frames] = t[:, 0], t[:, 1]
+    truth = {"run": {"x": tx, "y": ty}}
+    for d in doc["pieces"]:  # both wait for the admin, as the whole-floor search may leave them
+        d["placement"], d["status"] = None, "needs points"
+
+    by_time = copy.deepcopy(doc)
+    clicks, _again = click_stand_in(by_time, truth, spec, 0, order="time")
+    methods = [d["placement"]["method"] for d in by_time["pieces"]]
+    assert (clicks, methods) == (3, ["points", "chain"]), (clicks, methods)
+
+    clicks, again = click_stand_in(doc, truth, spec, 0, order="longest")
+    methods = [d["placement"]["method"] for d in doc["pieces"]]
+    assert (clicks, methods, again) == (3, ["chain-back", "points"], ["run.0"]), methods
+    assert _placed_error(doc, pieces, truths, 0) < 0.3

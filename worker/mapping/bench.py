@@ -11,8 +11,10 @@ Two sources of mapping videos:
 
 The stand-in for the admin: a piece the search does not place gets, for at most 3 of its
 keyframes (far apart), the ground-truth position plus 0.2 m of random error, as clicks; after each,
-the later pieces of its run are searched again chained from it (as the store page does), and the
-same clicks without that search are scored beside it (``without_rechain``).
+the other pieces of its run are searched again chained from it (as the store page does), and the
+same clicks without that search are scored beside it (``without_rechain``). The clicks go in time
+order; ``longest_first`` scores an admin who always clicks the longest waiting piece next, so the
+pieces before it can be placed by the backward walk (``chain-back``).
 """
 
 from __future__ import annotations
@@ -82,21 +84,33 @@ def click_stand_in(
     seed: int,
     rechain: bool = True,
     rules: Any = None,
+    order: str = "time",
 ) -> tuple[int, list[str]]:
-    """Give every piece the search left unplaced <= 3 noisy ground-truth clicks, in time order;
-    returns (clicks, ids of the pieces placed anew by the chained search after a click). With
-    ``rechain`` the later pieces of the run are searched again chained from each clicked piece,
-    as the store page and `egocart map points --store-json` do, so they may need no clicks.
-    ``rules``: a sweep's ``PlacementRules`` for that search (None: the product's)."""
+    """Give every piece the search left unplaced <= 3 noisy ground-truth clicks; returns (clicks,
+    ids of the pieces placed anew by the chained search after a click). With ``rechain`` the other
+    pieces of the run are searched again chained from each clicked piece (later ones forward,
+    earlier ones backward), as the store page and `egocart map points --store-json` do, so they
+    may need no clicks. ``order``: "time" clicks the waiting pieces in time order (so only the
+    forward walk can place any), "longest" always the waiting piece with the most keyframes next
+    (what an admin who starts with the clearest piece does: the backward walk then places the
+    short pieces before it too). ``rules``: a sweep's ``PlacementRules`` for that search (None:
+    the product's)."""
     from backend.domain.planfit import RULES, PlanGrids, rechain_after, rescore
     from worker.mapping.doc import set_points
 
+    if order not in ("time", "longest"):
+        raise ValueError(f"unknown click order {order!r}")
     rng = np.random.default_rng(seed)
     g = PlanGrids.for_spec(spec) if rechain else None
     clicks, again = 0, []
-    for p in sorted(doc["pieces"], key=lambda d: (d["run_id"], int(d["frames"][0]))):
-        if p["status"] == "placed":
-            continue
+    pieces = sorted(doc["pieces"], key=lambda d: (d["run_id"], int(d["frames"][0])))
+    clicked: set[str] = set()
+    while True:
+        waiting = [p for p in pieces if p["status"] != "placed" and p["id"] not in clicked]
+        if not waiting:
+            break
+        p = waiting[0] if order == "time" else max(waiting, key=lambda d: len(d["frames"]))
+        clicked.add(p["id"])
         tr = truth[p["run_id"]]
         fr = np.asarray(p["frames"])
         pick = fr[np.linspace(0, len(fr) - 1, min(3, len(fr))).astype(int)]
@@ -422,8 +436,21 @@ def bench_onboarding(
         plain = copy.deepcopy(doc)
         clicks_plain, _ = click_stand_in(plain, truth, spec, seed, rechain=False)
         scored_plain = score_labels(plain, truth)
+        # the admin starting with the longest waiting piece: the backward walk's share
+        longest = copy.deepcopy(doc)
+        clicks_longest, again_longest = click_stand_in(longest, truth, spec, seed, order="longest")
+        scored_longest = score_labels(longest, truth)
         clicks, rechained = click_stand_in(doc, truth, spec, seed)
         out.update(score_labels(doc, truth))
+        out["longest_first"] = {
+            "clicks": clicks_longest,
+            "placed_by_rechain": len(again_longest),
+            "placed_by_chain_back": sum(
+                (d.get("placement") or {}).get("method") == "chain-back" for d in longest["pieces"]
+            ),
+            "pos_err_m": scored_longest["pos_err_m"],
+            "misplaced_pieces": scored_longest["misplaced_pieces"],
+        }
         out["without_rechain"] = {
             "clicks": clicks_plain,
             "pos_err_m": scored_plain["pos_err_m"],
