@@ -36,8 +36,9 @@ INF = float("inf")
 SETTINGS: list[tuple[int, float, float, float | None]] = [
     # (alternatives refined, least margin, chained searches wider than this refine them too,
     #  the chained search again after each click from admin pieces at least this long, None: not
-    #  at all). A whole-floor search takes 10-20 s here and a chained one 1-3 s, so each setting
-    #  costs minutes: few settings, one validation run.
+    #  at all). When this was chosen a whole-floor search took 10-20 s here and a chained one
+    #  1-3 s, so each setting cost minutes: few settings, one validation run. (Since the
+    #  search's fast path, 2026-12-20 evening: about 0.3 s and 0.07 s.)
     (0, 0.04, INF, None),  # the rules before this sweep
     (0, 0.04, INF, 0.0),  # + the chained search again after each click
     (0, 0.04, INF, 2.0),  # ... from admin pieces at least 2 m long

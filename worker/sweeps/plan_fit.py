@@ -29,7 +29,7 @@ from worker.sweeps.chain_placement import only_runs, placement_and_store_options
 @click.option("--other-layout", "others", multiple=True, help="NAME:SEED of a plan to try too.")
 @click.option(
     "--min-keyframes", default=0, show_default=True,
-    help="Only pieces this long, on every plan (a whole-floor search takes 10-20 s a piece).",
+    help="Only pieces this long, on every plan (a whole-floor search per piece and plan).",
 )  # fmt: skip
 @click.option("--json", "json_out", type=click.Path(path_type=Path, dir_okay=False))
 def main(
