@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 
 from worker.localize.geometry import inside_obstacle, rasterize
@@ -178,3 +180,18 @@ def test_a_model_takes_retrievals_trust_range_from_its_own_held_out_frames() -> 
     assert not art.smoother_params.ret_trust and art.smoother_params.ret_trust_hi == 0.0
     art.config = {"smoother": on}  # no recorded range (older models): nothing to trust by
     assert art.smoother_params.ret_trust_hi == 0.0
+
+
+def test_a_model_with_smoother_settings_this_version_does_not_know_is_refused_in_words() -> None:
+    """A model trained by another version (a smoother setting added since) is refused with a
+    message a person can act on, not a TypeError halfway through a job."""
+    import pytest
+
+    from worker.localize.artifact import ModelArtifact
+    from worker.localize.errors import LocalizationError
+
+    art = ModelArtifact.__new__(ModelArtifact)
+    art.path = Path("models/demo/v7")
+    art.config = {"smoother": {**SmootherParams().to_dict(), "belief_floor": 0.0}}
+    with pytest.raises(LocalizationError, match=r"another version.*belief_floor.*Train"):
+        _ = art.smoother_params

@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import json
-from dataclasses import dataclass, replace
+from dataclasses import dataclass, fields, replace
 from functools import cached_property
 from pathlib import Path
 from typing import Any
@@ -44,6 +44,15 @@ class ModelArtifact:
     def smoother_params(self) -> SmootherParams:
         """The smoother's parameters; retrieval's trust range (SmootherParams.ret_trust) comes
         from the store's own held-out similarities whenever the config does not fix it."""
+        known = {f.name for f in fields(SmootherParams)}
+        unknown = sorted(set(self.config["smoother"]) - known)
+        if unknown:
+            # a model from a newer version: its smoother would run without settings it relies on
+            raise LocalizationError(
+                f"the model at {self.path} was trained by another version of EgoCart: its "
+                f"smoother settings {', '.join(unknown)} are unknown to this one. Train the "
+                "store's model again with this version, or run the version that trained it."
+            )
         p = SmootherParams(**self.config["smoother"])
         stats = self.config.get("ood", {}).get("stats", {})
         if p.ret_trust and p.ret_trust_hi <= p.ret_trust_lo and {"sim_q5", "sim_q50"} <= set(stats):
@@ -97,7 +106,7 @@ def load_artifact(path: Path) -> ModelArtifact:
         )
     state = torch.load(path / HEADS, map_location="cpu", weights_only=False)
     metrics = json.loads((path / METRICS).read_text()) if (path / METRICS).exists() else {}
-    return ModelArtifact(
+    art = ModelArtifact(
         path=path,
         pose=PoseModel.from_state(state),
         index=RetrievalIndex.load(str(path / INDEX)),
@@ -105,3 +114,6 @@ def load_artifact(path: Path) -> ModelArtifact:
         config=json.loads((path / CONFIG).read_text()),
         metrics=metrics,
     )
+    if "smoother" in art.config:  # settings this version cannot run say so now, not after decoding
+        _ = art.smoother_params
+    return art
