@@ -152,6 +152,8 @@ def _costs(
 
 def _lattice(t: np.ndarray) -> np.ndarray | None:
     """Whole-cell steps of each translation from the first, or None when they are not."""
+    if not len(t) or not np.isfinite(t).all():
+        return None
     k = np.rint((t - t[0]) / CELL_M)
     return k.astype(np.int32) if np.allclose(k * CELL_M, t - t[0], atol=1e-6) else None
 
@@ -166,8 +168,17 @@ def _gather(
 ) -> np.ndarray:
     """Mean of ``table`` over the points ``Q`` moved by ``t0`` plus (kx, ky) cells, per move."""
     ny, nx = g.blocked.shape
-    qx = np.floor((Q[:, 0] + t0[0]) / CELL_M).astype(np.int32)
-    qy = np.floor((Q[:, 1] + t0[1]) / CELL_M).astype(np.int32)
+
+    def cells(v: np.ndarray, n: int, k: np.ndarray) -> np.ndarray:
+        # a point this far off stays off the plan at every step: clipped there, so that int32
+        # cannot overflow (a degenerate camera can sit kilometres away); NaN counts as off too
+        reach = int(np.abs(k).max()) + 2
+        c = np.floor(v / CELL_M)
+        c = np.where(np.isfinite(c), c, -reach)
+        return np.clip(c, -reach, n + reach).astype(np.int32)
+
+    qx = cells(Q[:, 0] + t0[0], nx, kx)
+    qy = cells(Q[:, 1] + t0[1], ny, ky)
     ix = qx[None, :] + kx[:, None]
     iy = qy[None, :] + ky[:, None]
     np.clip(ix, -1, nx, out=ix)

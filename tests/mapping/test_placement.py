@@ -315,12 +315,14 @@ def test_the_fast_search_chooses_the_poses_the_plain_lookups_choose(world) -> No
         assert (a.cost, a.margin) == (b.cost, b.margin)
     rng = np.random.default_rng(1)
     P, S = planfit._sub(lxy, 60), planfit._sub(scan, 300)
+    S = np.r_[S, [[4e8, -4e8], [np.nan, 1.0]]]  # a point kilometres off (int32 cells) and a NaN
     gx, gy = grids.grid.centres()
     ox, oy = gx[::8, ::8].ravel(), gy[::8, ::8].ravel()  # free or not, on the plan or off it
     for _ in range(20):
         R = planfit._rot(rng.uniform(0, 2 * np.pi))
         tx, ty = ox + rng.uniform(-9, 9), oy + rng.uniform(-9, 9)
-        full = planfit._costs(grids, P @ R.T, S @ R.T, tx, ty)[0]
+        with np.errstate(invalid="ignore"):  # the plain lookups cast the NaN, as they always did
+            full = planfit._costs(grids, P @ R.T, S @ R.T, tx, ty)[0]
         best = planfit._best_costs(grids, P @ R.T, S @ R.T, tx, ty, 3)
         known = np.isfinite(best)
         assert np.array_equal(best[known], full[known])
