@@ -10,12 +10,15 @@ Pieces: by default drives up every aisle of the demo store seen from a turned fr
 (exact geometry, rendered depth; no SfM), each searched over the whole floor and chained from a
 point near its start. With ``--data STORE --placement P.json`` (a file kept by `egocart bench
 onboarding --keep`): every run of the file placed again from scratch with the product's rules,
-as ``egocart map`` places it.
+as ``egocart map`` places it, and then the bench's admin stand-in clicking every piece left
+waiting, each click followed by the chained search over its run (what the store page answers a
+click with, less the HTTP).
 """
 
 from __future__ import annotations
 
 import contextlib
+import copy
 import json
 import time
 from collections.abc import Callable
@@ -85,16 +88,31 @@ def _demo_cases(g: planfit.PlanGrids, pieces: list[Demo]) -> dict[str, Same]:
 
 def _file_cases(data: Path, placement: Path, runs: str) -> dict[str, Same]:
     from backend.domain.spec import StoreSpec
+    from worker.mapping.bench import click_stand_in
+    from worker.sim.truth import mapping_truth
     from worker.sweeps.chain_placement import only_runs, replace_doc
 
     spec = StoreSpec.load(data / "store.json")
     doc = only_runs(json.loads(placement.read_text()), runs)
+    placed = replace_doc(spec, doc)  # what the clicks start from (the fast path's; same poses)
+    truth = mapping_truth(data)
 
     def again() -> list[Any]:
         out = replace_doc(spec, doc)
         return [d.get("candidate") for d in out["pieces"]]
 
-    return {f"{len(doc['pieces'])} pieces placed again": again}
+    def clicks() -> list[Any]:
+        # the admin stand-in's clicks, each followed by the chained search over its run (what
+        # POST .../points does after the fit): the poses every piece ends with
+        out = copy.deepcopy(placed)
+        click_stand_in(out, truth, spec, 0)
+        return [d.get("placement") for d in out["pieces"]]
+
+    waiting = sum(d["status"] != "placed" for d in placed["pieces"])
+    return {
+        f"{len(doc['pieces'])} pieces placed again": again,
+        f"clicks ({waiting} pieces waiting)": clicks,
+    }
 
 
 def _same(a: list[Any], b: list[Any]) -> int:
