@@ -60,6 +60,15 @@ BENCHES: dict[str, tuple[str, str]] = {
         "worker.mapping.bench:bench_onboarding",
         "Labels from mapping videos (no poses) vs hidden ground truth.",
     ),
+    "sfm": (
+        "worker.mapping.sfm_bench:bench_sfm",
+        "Mapping seconds per stage (keyframes, SIFT, matching, mapping) for SfM settings vs the "
+        "product's, with the pieces' error against ground truth.",
+    ),
+    "clicks": (
+        "worker.mapping.click_bench:bench_clicks",
+        "An admin's clicks on the store page through the API vs the same function in process.",
+    ),
     "placement": (
         "worker.mapping.placement_bench:bench_placement",
         "Placement search seconds: the fast cost path vs plain per-point lookups, same poses.",

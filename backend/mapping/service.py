@@ -271,7 +271,7 @@ def plan_grids(spec: StoreSpec) -> PlanGrids:
     return _grids_of(spec.model_dump_json())
 
 
-def _after_admin(doc: dict[str, Any], piece_id: str, spec: StoreSpec) -> dict[str, Any]:
+def after_admin(doc: dict[str, Any], piece_id: str, spec: StoreSpec) -> dict[str, Any]:
     """Score the admin's placement of a piece on the plan (cost, depth against shelves) and
     search again, chained from it, the later pieces of its run (``rechain_after``)."""
     g = plan_grids(spec)
@@ -289,7 +289,7 @@ def set_piece_points(
 
     def change(doc: dict[str, Any], spec: StoreSpec) -> dict[str, Any]:
         set_points(doc, piece_id, points, spec)
-        return _after_admin(doc, piece_id, spec)
+        return after_admin(doc, piece_id, spec)
 
     return _update_piece(db, settings, store_id, piece_id, change)
 
@@ -302,6 +302,6 @@ def nudge_piece(
 
     def change(doc: dict[str, Any], spec: StoreSpec) -> dict[str, Any]:
         domain_nudge_piece(doc, piece_id, nudge, spec)
-        return _after_admin(doc, piece_id, spec)
+        return after_admin(doc, piece_id, spec)
 
     return _update_piece(db, settings, store_id, piece_id, change)

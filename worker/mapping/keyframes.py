@@ -35,14 +35,29 @@ def _bad_reason(gray: np.ndarray) -> str | None:
     return None
 
 
+@dataclass(frozen=True)
+class KeyframeRule:
+    """Keep a frame when the 75th-percentile optical flow since the last keyframe reaches
+    ``min_flow_px``, or ``max_gap`` frames passed with at least ``still_flow_px`` of flow."""
+
+    min_flow_px: float = 10.0
+    max_gap: int = 4
+    still_flow_px: float = 1.0
+
+
+KEYFRAMES = KeyframeRule()
+
+
 def select_keyframes(
     video: Path,
     out_dir: Path,
     run_id: str,
-    min_flow_px: float = 10.0,
-    max_gap: int = 4,
-    still_flow_px: float = 1.0,
+    rule: KeyframeRule = KEYFRAMES,
+    max_frames: int | None = None,
 ) -> Keyframes:
+    """Keyframes of ``video`` (its first ``max_frames`` frames when given) as JPEGs in
+    ``out_dir``, with the dark or blank stretches as bad spans."""
+    min_flow_px, max_gap, still_flow_px = rule.min_flow_px, rule.max_gap, rule.still_flow_px
     cap = cv2.VideoCapture(str(video))
     if not cap.isOpened():
         raise ValueError(f"{video}: cannot be decoded as a video")
@@ -54,7 +69,7 @@ def select_keyframes(
     last_i = -1
     bad_start, bad_reason = -1, ""
     i = -1
-    while True:
+    while max_frames is None or i + 1 < max_frames:
         ok, frame = cap.read()
         if not ok:
             break

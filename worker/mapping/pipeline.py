@@ -25,7 +25,7 @@ from backend.domain.spec import StoreSpec
 from worker.mapping.camera import Intrinsics
 from worker.mapping.checks import Piece, check_and_cut
 from worker.mapping.doc import load_doc, piece_from_doc, placement_json, set_points
-from worker.mapping.keyframes import select_keyframes
+from worker.mapping.keyframes import KEYFRAMES, KeyframeRule, select_keyframes
 from worker.mapping.placement import (
     Placement,
     PlanGrids,
@@ -34,7 +34,7 @@ from worker.mapping.placement import (
     scan_points,
     search,
 )
-from worker.mapping.reconstruct import _read_depth, reconstruct, segments
+from worker.mapping.reconstruct import SFM, SfmSettings, _read_depth, reconstruct, segments
 
 Progress = Callable[[str, float], None]
 ENTRANCE_RADIUS_M = 0.6
@@ -77,6 +77,8 @@ def map_runs(
     threads: int = 1,
     progress: Progress = _noop,
     log: Callable[[str], None] | None = None,
+    sfm: SfmSettings = SFM,
+    keyframes: KeyframeRule = KEYFRAMES,
 ) -> dict[str, Any]:
     cam = cam or Intrinsics(height_m=spec.camera_height_m)
     grids = PlanGrids.for_spec(spec, cam.height_m)
@@ -89,7 +91,7 @@ def map_runs(
         depth_dir = depth_dir_for(video)
         base = vi / n_total
         progress("keyframes", base)
-        kf = select_keyframes(video, work / "keyframes" / run_id, run_id)
+        kf = select_keyframes(video, work / "keyframes" / run_id, run_id, keyframes)
         fps = kf.fps
         runs.append(
             {
@@ -118,7 +120,7 @@ def map_runs(
             fr = [kf.indices[k] for k in seg]
             subs = reconstruct(
                 [kf.images[k] for k in seg], fr, work / "sfm" / f"{run_id}_{si:02d}", c,
-                depth_dir, threads=threads, log=log,
+                depth_dir, threads=threads, log=log, settings=sfm,
             )  # fmt: skip
             covered = np.zeros(len(fr), bool)
             for sub in subs:

@@ -10,6 +10,7 @@ from __future__ import annotations
 import itertools
 import os
 import shutil
+import time
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -49,6 +50,32 @@ class SubModel:
         )
 
 
+@dataclass(frozen=True)
+class SfmSettings:
+    """What the SfM of one segment spends its time on (``egocart bench sfm`` compares settings).
+
+    ``max_features``: SIFT keypoints kept per image; ``first_octave`` -1 doubles the image first
+    (COLMAP's default), 0 does not; ``overlap`` / ``quadratic``: each keyframe is matched with the
+    next ``overlap`` ones (and, quadratic, the 2^k-th ones too); ``ba_global_ratio``: a global
+    bundle adjustment runs each time the registered images grow by this factor (COLMAP: 1.1);
+    ``ba_global_iterations`` / ``ba_local_iterations``: the iteration cap of each global / local
+    bundle adjustment (-1: COLMAP's own); ``ba_global_refinements``: how many times a global
+    bundle adjustment is run again after filtering outliers (COLMAP: 5)."""
+
+    max_features: int = 8192
+    first_octave: int = -1
+    overlap: int = 10
+    quadratic: bool = True
+    ba_global_ratio: float = 1.1
+    ba_global_iterations: int = -1
+    ba_global_refinements: int = 5
+    ba_local_iterations: int = -1
+
+
+SFM = SfmSettings()
+STAGES = ("features", "matching", "mapping")
+
+
 def segments(indices: list[int], breaks: list[int], max_images: int) -> list[list[int]]:
     """Cut keyframe positions 0..n-1 at ``breaks`` (positions) and every ``max_images``."""
     out: list[list[int]] = []
@@ -81,9 +108,15 @@ def reconstruct(
     threads: int = 1,
     min_images: int = 8,
     log: Callable[[str], None] | None = None,
+    settings: SfmSettings = SFM,
+    timings: dict[str, float] | None = None,
 ) -> list[SubModel]:
-    """Reconstruct one segment; returns its sub-models of at least ``min_images`` keyframes."""
+    """Reconstruct one segment; returns its sub-models of at least ``min_images`` keyframes.
+    ``timings``, when given, gets the seconds of each of ``STAGES`` added to it."""
     import pycolmap
+
+    clock = {k: 0.0 for k in STAGES} if timings is None else timings
+    t0 = time.perf_counter()
 
     pycolmap.logging.minloglevel = 2  # errors only: INFO lines per image swamp the job log
     shutil.rmtree(work, ignore_errors=True)
@@ -100,7 +133,8 @@ def reconstruct(
     ro.camera_params = f"{cam.f},{cam.f},{cam.cx},{cam.cy}"
     eo = pycolmap.FeatureExtractionOptions()
     eo.num_threads = threads
-    eo.sift.max_num_features = 8192
+    eo.sift.max_num_features = settings.max_features
+    eo.sift.first_octave = settings.first_octave
     pycolmap.extract_features(
         db,
         imdir,
@@ -109,9 +143,11 @@ def reconstruct(
         extraction_options=eo,
         device=pycolmap.Device.cpu,
     )
+    t1 = time.perf_counter()
+    clock["features"] = clock.get("features", 0.0) + t1 - t0
     po = pycolmap.SequentialPairingOptions()
-    po.overlap = 10
-    po.quadratic_overlap = True
+    po.overlap = settings.overlap
+    po.quadratic_overlap = settings.quadratic
     po.loop_detection = False
     po.num_threads = threads
     mo = pycolmap.FeatureMatchingOptions()
@@ -123,6 +159,8 @@ def reconstruct(
         verification_options=pycolmap.TwoViewGeometryOptions(),
         device=pycolmap.Device.cpu,
     )
+    t2 = time.perf_counter()
+    clock["matching"] = clock.get("matching", 0.0) + t2 - t1
     sp = work / "sparse"
     sp.mkdir()
     op = pycolmap.IncrementalPipelineOptions()
@@ -131,7 +169,15 @@ def reconstruct(
     op.random_seed = 0
     op.ba_refine_focal_length = False
     op.ba_refine_extra_params = False
+    op.ba_global_frames_ratio = settings.ba_global_ratio
+    op.ba_global_points_ratio = settings.ba_global_ratio
+    op.ba_global_max_refinements = settings.ba_global_refinements
+    if settings.ba_global_iterations > 0:
+        op.ba_global_max_num_iterations = settings.ba_global_iterations
+    if settings.ba_local_iterations > 0:
+        op.ba_local_max_num_iterations = settings.ba_local_iterations
     recs = pycolmap.incremental_mapping(db, imdir, sp, options=op)
+    clock["mapping"] = clock.get("mapping", 0.0) + time.perf_counter() - t2
     out = []
     for rec in recs.values():
         if rec.num_reg_images() < min_images:
