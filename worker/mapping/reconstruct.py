@@ -57,22 +57,29 @@ class SfmSettings:
     ``max_features``: SIFT keypoints kept per image; ``first_octave`` -1 doubles the image first
     (COLMAP's default), 0 does not; ``overlap`` / ``quadratic``: each keyframe is matched with the
     next ``overlap`` ones (and, quadratic, the 2^k-th ones too); ``ba_global_ratio``: a global
-    bundle adjustment runs each time the registered images grow by this factor (COLMAP: 1.1);
+    bundle adjustment runs each time the registered images grow by this factor;
     ``ba_global_iterations`` / ``ba_local_iterations``: the iteration cap of each global / local
     bundle adjustment (-1: COLMAP's own); ``ba_global_refinements``: how many times a global
-    bundle adjustment is run again after filtering outliers (COLMAP: 5)."""
+    bundle adjustment is run again after filtering outliers.
+
+    The three global bundle adjustment settings are not COLMAP's (1.1, no cap, 5; ``COLMAP``
+    below): chosen on 2026-12-20 with ``egocart bench sfm`` on the first 120 s of the egocart
+    layout's tour ``train-00`` (validation), they cut the mapping stage to a quarter and the
+    whole SfM of the clip to half, with more keyframes in checked pieces and no larger error
+    (``worker/sweeps/sfm_settings.sh``; docs/onboarding.md)."""
 
     max_features: int = 8192
     first_octave: int = -1
     overlap: int = 10
     quadratic: bool = True
-    ba_global_ratio: float = 1.1
-    ba_global_iterations: int = -1
-    ba_global_refinements: int = 5
+    ba_global_ratio: float = 1.3
+    ba_global_iterations: int = 10
+    ba_global_refinements: int = 1
     ba_local_iterations: int = -1
 
 
 SFM = SfmSettings()
+COLMAP = SfmSettings(ba_global_ratio=1.1, ba_global_iterations=-1, ba_global_refinements=5)
 STAGES = ("features", "matching", "mapping")
 
 

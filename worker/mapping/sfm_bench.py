@@ -30,7 +30,7 @@ import click
 import numpy as np
 
 from worker.mapping.keyframes import KEYFRAMES, KeyframeRule
-from worker.mapping.reconstruct import SFM, STAGES, SfmSettings
+from worker.mapping.reconstruct import COLMAP, SFM, STAGES, SfmSettings
 
 
 def parse_setting(text: str) -> tuple[str, SfmSettings, KeyframeRule]:
@@ -154,6 +154,10 @@ def score_pieces(pieces: list[Any], truth: dict[str, np.ndarray], n_kf: int) -> 
     "--try", "tries", multiple=True,
     help="A setting to compare with the product's: name:key=value[,key=value] (repeatable).",
 )  # fmt: skip
+@click.option(
+    "--colmap", is_flag=True,
+    help="Also COLMAP's own bundle adjustment settings (the product's before 2026-12-20).",
+)  # fmt: skip
 @click.option("--rounds", default=1, show_default=True, help="Every setting this many times.")
 @click.option("--json", "json_out", type=click.Path(path_type=Path, dir_okay=False))
 def bench_sfm(
@@ -161,6 +165,7 @@ def bench_sfm(
     run_id: str,
     seconds: float | None,
     tries: tuple[str, ...],
+    colmap: bool,
     rounds: int,
     json_out: Path | None,
 ) -> None:
@@ -178,6 +183,8 @@ def bench_sfm(
     if not video.exists():
         raise click.ClickException(f"no mapping video {video}")
     settings = [("product", SFM, KEYFRAMES), *(parse_setting(t) for t in tries)]
+    if colmap:
+        settings.insert(1, ("colmap", COLMAP, KEYFRAMES))
     cam = Intrinsics(height_m=spec.camera_height_m)
     n_frames = None if seconds is None else round(seconds * MAPPING_FPS)
     res: dict[str, Any] = {
