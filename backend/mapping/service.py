@@ -3,7 +3,6 @@ apply the admin's points, queue the accept (labels + train) job."""
 
 from __future__ import annotations
 
-import io
 import json
 import os
 import re
@@ -246,16 +245,20 @@ def _update_piece(
         f = placement_file(settings, mv)
         if not f.exists():
             continue
-        doc = json.loads(f.read_text())
+        text = f.read_text()
+        if json.dumps(piece_id) not in text:
+            continue  # not this video's piece: skip parsing it (0.26 s a tour's file)
+        doc = json.loads(text)
         if any(d["id"] == piece_id for d in doc["pieces"]):
             try:
                 d = change(doc, get_store_spec(db, store_id))
             except (ValueError, IndexError) as exc:
                 raise UploadError(str(exc), 422) from exc
-            buf = io.StringIO()
-            json.dump(doc, buf)
+            # json.dumps, not json.dump: dump streams through the pure-Python encoder, and a
+            # placement file of 59 pieces with their scans took 1.0 s of the 1.3 s a click
+            # waited (`egocart bench clicks`); dumps encodes in C
             tmp = f.with_suffix(".tmp")
-            tmp.write_text(buf.getvalue())
+            tmp.write_text(json.dumps(doc))
             os.replace(tmp, f)
             return dict(d)
     raise UploadError(f"no piece {piece_id!r} in store {store_id!r}", 404)
