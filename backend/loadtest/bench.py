@@ -200,12 +200,19 @@ def _start_server(data_dir: Path) -> tuple[subprocess.Popen[bytes], str, Path]:
             shutil.copy2(wal, tmp / "analytics.duckdb.wal")
     if settings.stores_dir.is_dir():
         shutil.copytree(settings.stores_dir, tmp / "stores")
+    proc, url = serve_on_loopback(tmp, EGOCART_KEEP_RAW_VIDEOS_DAYS="30")
+    return proc, url, tmp
+
+
+def serve_on_loopback(
+    data_dir: Path, *args: str, **env_extra: str
+) -> tuple[subprocess.Popen[bytes], str]:
+    """`egocart serve` on a free loopback port over ``data_dir`` (SQLite there), once it answers
+    /api/health; ``args`` go to `serve` (e.g. ``--no-migrate``)."""
     port = _free_port()
-    env = dict(
-        os.environ, EGOCART_DATA_DIR=str(tmp), DATABASE_URL="", EGOCART_KEEP_RAW_VIDEOS_DAYS="30"
-    )
+    env = dict(os.environ, EGOCART_DATA_DIR=str(data_dir), DATABASE_URL="", **env_extra)
     proc = subprocess.Popen(
-        [sys.executable, "-m", "backend.cli", "serve", "--port", str(port)],
+        [sys.executable, "-m", "backend.cli", "serve", "--port", str(port), *args],
         env=env,
         stdout=subprocess.DEVNULL,
         stderr=subprocess.DEVNULL,
@@ -215,7 +222,7 @@ def _start_server(data_dir: Path) -> tuple[subprocess.Popen[bytes], str, Path]:
     while time.monotonic() < deadline:
         try:
             if httpx.get(url + "/api/health", timeout=2).status_code == 200:
-                return proc, url, tmp
+                return proc, url
         except httpx.HTTPError:
             time.sleep(0.3)
     proc.kill()

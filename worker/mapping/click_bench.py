@@ -25,7 +25,6 @@ import json
 import os
 import statistics
 import subprocess
-import sys
 import tempfile
 import time
 from pathlib import Path
@@ -84,14 +83,12 @@ def _serve(data_dir: Path, spec: Any, doc: dict[str, Any]) -> tuple[subprocess.P
     """A store with one mapped video per run of ``doc``, an admin, and the API serving them."""
     import hashlib
 
-    import httpx
-
     from backend.accounts.models import Role
     from backend.accounts.service import create_user
     from backend.core.settings import Settings
     from backend.db.migrate import upgrade
     from backend.db.session import session_scope
-    from backend.loadtest.bench import _free_port
+    from backend.loadtest.bench import serve_on_loopback
     from backend.mapping.models import MappingState, MappingVideo
     from backend.mapping.service import placement_file
     from backend.stores.service import upsert_store
@@ -125,24 +122,7 @@ def _serve(data_dir: Path, spec: Any, doc: dict[str, Any]) -> tuple[subprocess.P
             f = placement_file(settings, mv)
             f.parent.mkdir(parents=True, exist_ok=True)
             f.write_text(json.dumps(one))
-    port = _free_port()
-    env = dict(os.environ, EGOCART_DATA_DIR=str(data_dir), DATABASE_URL="")
-    proc = subprocess.Popen(
-        [sys.executable, "-m", "backend.cli", "serve", "--port", str(port), "--no-migrate"],
-        env=env,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-    url = f"http://127.0.0.1:{port}"
-    deadline = time.monotonic() + 60
-    while time.monotonic() < deadline:
-        try:
-            if httpx.get(url + "/api/health", timeout=2).status_code == 200:
-                return proc, url
-        except httpx.HTTPError:
-            time.sleep(0.3)
-    proc.kill()
-    raise click.ClickException("the API did not start")
+    return serve_on_loopback(data_dir, "--no-migrate")
 
 
 def through_api(
