@@ -103,12 +103,25 @@ def _worker(
     settings: Settings, fault: str = "", *, exit_when_idle: bool = False
 ) -> subprocess.Popen[bytes]:
     args = ["worker", "--exit-when-idle"] if exit_when_idle else ["worker"]
-    return subprocess.Popen(
-        [sys.executable, "-m", "backend.cli", *args],
-        env=_env(settings, fault),
-        cwd=REPO,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
+    # each worker's log is kept, so that a job that took an unexpected attempt says why (CI,
+    # 2026-12-20: the [written] case once ended with 3 attempts instead of 2, and no log)
+    logs = settings.data_dir / "logs"
+    logs.mkdir(exist_ok=True)
+    with (logs / f"worker-{len(list(logs.glob('worker-*.log')))}.log").open("wb") as out:
+        return subprocess.Popen(
+            [sys.executable, "-m", "backend.cli", *args],
+            env=_env(settings, fault),
+            cwd=REPO,
+            stdout=out,
+            stderr=subprocess.STDOUT,
+        )
+
+
+def _worker_logs(settings: Settings) -> str:
+    """The end of every worker's log, for an assertion's message."""
+    return "\n".join(
+        f"--- {f.name}\n{f.read_text(errors='replace')[-4000:]}"
+        for f in sorted((settings.data_dir / "logs").glob("worker-*.log"))
     )
 
 
@@ -206,7 +219,7 @@ def test_worker_killed_at_a_stage_then_the_job_finishes_once(
             what="the job to end",
         )
         state, attempts, error = _job_state(settings, job_id)
-        assert (state, attempts) == ("succeeded", 2), error
+        assert (state, attempts) == ("succeeded", 2), f"{error}\n{_worker_logs(settings)}"
         _wait(lambda: _session_status(settings, sid) == "ready", what="ingest")
     finally:
         rescuer.terminate()
