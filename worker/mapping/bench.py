@@ -77,6 +77,20 @@ def map_parallel(spec: Any, videos: list[Path], work: Path, workers: int) -> dic
     return merged
 
 
+def stand_in_points(
+    d: dict[str, Any], truth: dict[str, dict[str, np.ndarray]], rng: np.random.Generator
+) -> list[tuple[int, float, float]]:
+    """The admin stand-in's clicks on a piece: (frame, x, y) at up to 3 of its keyframes, far
+    apart, the true position plus 0.2 m of noise."""
+    tr = truth[d["run_id"]]
+    fr = np.asarray(d["frames"])
+    pick = fr[np.linspace(0, len(fr) - 1, min(3, len(fr))).astype(int)]
+    return [
+        (int(f), float(tr["x"][f] + rng.normal(0, 0.2)), float(tr["y"][f] + rng.normal(0, 0.2)))
+        for f in pick
+    ]
+
+
 def click_stand_in(
     doc: dict[str, Any],
     truth: dict[str, dict[str, np.ndarray]],
@@ -111,13 +125,7 @@ def click_stand_in(
             break
         p = waiting[0] if order == "time" else max(waiting, key=lambda d: len(d["frames"]))
         clicked.add(p["id"])
-        tr = truth[p["run_id"]]
-        fr = np.asarray(p["frames"])
-        pick = fr[np.linspace(0, len(fr) - 1, min(3, len(fr))).astype(int)]
-        pairs = [
-            (int(f), float(tr["x"][f] + rng.normal(0, 0.2)), float(tr["y"][f] + rng.normal(0, 0.2)))
-            for f in pick
-        ]
+        pairs = stand_in_points(p, truth, rng)
         set_points(doc, p["id"], pairs, spec)
         clicks += len(pairs)
         if g is not None:

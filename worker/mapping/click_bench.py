@@ -36,24 +36,13 @@ import numpy as np
 Click = tuple[str, list[list[float]]]
 
 
-def _pairs(
-    d: dict[str, Any], truth: dict[str, dict[str, np.ndarray]], rng: np.random.Generator
-) -> list[list[float]]:
-    tr = truth[d["run_id"]]
-    fr = np.asarray(d["frames"])
-    pick = fr[np.linspace(0, len(fr) - 1, min(3, len(fr))).astype(int)]
-    return [
-        [int(f), float(tr["x"][f] + rng.normal(0, 0.2)), float(tr["y"][f] + rng.normal(0, 0.2))]
-        for f in pick
-    ]
-
-
 def in_process(
     doc: dict[str, Any], spec: Any, truth: dict[str, dict[str, np.ndarray]], seed: int
 ) -> tuple[list[Click], list[float], dict[str, Any]]:
     """The admin stand-in's clicks on ``doc`` with the API's own function, no HTTP: (clicks
     made, seconds each, the document after them)."""
     from backend.mapping.service import after_admin
+    from worker.mapping.bench import stand_in_points
     from worker.mapping.doc import set_points
 
     doc = copy.deepcopy(doc)
@@ -71,9 +60,10 @@ def in_process(
             return clicks, secs, doc
         d = waiting[0]
         done.add(d["id"])
-        pairs = _pairs(d, truth, rng)
+        points = stand_in_points(d, truth, rng)
+        pairs = [list(p) for p in points]  # as the page posts them
         t0 = time.perf_counter()
-        set_points(doc, d["id"], [(int(p[0]), p[1], p[2]) for p in pairs], spec)
+        set_points(doc, d["id"], points, spec)
         after_admin(doc, d["id"], spec)
         secs.append(time.perf_counter() - t0)
         clicks.append((d["id"], pairs))

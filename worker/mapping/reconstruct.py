@@ -66,7 +66,7 @@ class SfmSettings:
     below): chosen on 2026-12-20 with ``egocart bench sfm`` on the first 120 s of the egocart
     layout's tour ``train-00`` (validation), they cut the mapping stage to a quarter and the
     whole SfM of the clip to half, with more keyframes in checked pieces and no larger error
-    (``worker/sweeps/sfm_settings.sh``; docs/onboarding.md)."""
+    (``worker/sweeps/sfm_settings.py``; docs/onboarding.md)."""
 
     max_features: int = 8192
     first_octave: int = -1
