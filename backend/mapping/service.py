@@ -3,12 +3,15 @@ apply the admin's points, queue the accept (labels + train) job."""
 
 from __future__ import annotations
 
+import contextlib
+import fcntl
 import json
 import os
 import re
 import shutil
+import tempfile
 import zipfile
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
 from functools import lru_cache
 from pathlib import Path
 from typing import Any
@@ -231,6 +234,37 @@ def store_placement(db: Session, settings: Settings, store_id: str) -> dict[str,
     return {"store_id": store_id, "runs": runs, "pieces": pieces, "unplaced_spans": spans}
 
 
+@contextlib.contextmanager
+def placement_lock(f: Path) -> Iterator[None]:
+    """One writer at a time for a placement file (an advisory lock on ``<file>.lock``, across
+    threads and processes). A click reads the file, changes it and writes it back; the API serves
+    clicks on a thread pool (and may run as several processes), so without it the later of two
+    clicks at once wrote its copy over the earlier one's and that click was lost."""
+    f.parent.mkdir(parents=True, exist_ok=True)
+    with open(f.with_suffix(".lock"), "a") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def write_placement(f: Path, doc: dict[str, Any]) -> None:
+    """Replace a placement file at once: readers see the old file or the new one, never a part.
+    json.dumps, not json.dump: dump streams through the pure-Python encoder, and a placement file
+    of 59 pieces with their scans took 1.0 s of the 1.3 s a click waited (`egocart bench
+    clicks`); dumps encodes in C."""
+    fd, tmp = tempfile.mkstemp(dir=f.parent, prefix=f.name + ".", suffix=".tmp")
+    try:
+        with os.fdopen(fd, "w") as out:
+            out.write(json.dumps(doc))
+        os.replace(tmp, f)
+    except BaseException:
+        with contextlib.suppress(FileNotFoundError):
+            os.unlink(tmp)
+        raise
+
+
 def _update_piece(
     db: Session,
     settings: Settings,
@@ -238,28 +272,28 @@ def _update_piece(
     piece_id: str,
     change: Callable[[dict[str, Any], StoreSpec], dict[str, Any]],
 ) -> dict[str, Any]:
-    """Apply ``change(doc, spec)`` to the placement file holding the piece; returns the piece."""
+    """Apply ``change(doc, spec)`` to the placement file holding the piece; returns the piece.
+    The file is read, changed and written under ``placement_lock``."""
     from backend.stores.service import get_store_spec
 
+    spec: StoreSpec | None = None
     for mv in list_mapping_videos(db, store_id, state=MappingState.mapped.value):
         f = placement_file(settings, mv)
         if not f.exists():
             continue
-        text = f.read_text()
-        if json.dumps(piece_id) not in text:
-            continue  # not this video's piece: skip parsing it (0.26 s a tour's file)
-        doc = json.loads(text)
-        if any(d["id"] == piece_id for d in doc["pieces"]):
+        with placement_lock(f):
+            text = f.read_text()
+            if json.dumps(piece_id) not in text:
+                continue  # not this video's piece: skip parsing it (0.26 s a tour's file)
+            doc = json.loads(text)
+            if not any(d["id"] == piece_id for d in doc["pieces"]):
+                continue
+            spec = spec or get_store_spec(db, store_id)
             try:
-                d = change(doc, get_store_spec(db, store_id))
+                d = change(doc, spec)
             except (ValueError, IndexError) as exc:
                 raise UploadError(str(exc), 422) from exc
-            # json.dumps, not json.dump: dump streams through the pure-Python encoder, and a
-            # placement file of 59 pieces with their scans took 1.0 s of the 1.3 s a click
-            # waited (`egocart bench clicks`); dumps encodes in C
-            tmp = f.with_suffix(".tmp")
-            tmp.write_text(json.dumps(doc))
-            os.replace(tmp, f)
+            write_placement(f, doc)
             return dict(d)
     raise UploadError(f"no piece {piece_id!r} in store {store_id!r}", 404)
 

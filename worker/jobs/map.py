@@ -9,7 +9,6 @@ payload {"action": "accept"}: the placed pieces of every mapped video -> EgoCart
 from __future__ import annotations
 
 import json
-import os
 import shutil
 from datetime import UTC, datetime
 from pathlib import Path
@@ -72,9 +71,8 @@ def _map(ctx: JobContext) -> None:
         raise JobFailed(str(exc)) from exc
     finally:
         shutil.rmtree(work, ignore_errors=True)
-    tmp = out.with_suffix(".tmp")
-    tmp.write_text(json.dumps(doc))
-    os.replace(tmp, out)
+    with service.placement_lock(out):
+        service.write_placement(out, doc)
     pieces = doc["pieces"]
     run = doc["runs"][0] if doc["runs"] else {}
     summary = {

@@ -71,6 +71,16 @@ def in_process(
 
 def _serve(data_dir: Path, spec: Any, doc: dict[str, Any]) -> tuple[subprocess.Popen[bytes], str]:
     """A store with one mapped video per run of ``doc``, an admin, and the API serving them."""
+    from backend.loadtest.bench import serve_on_loopback
+
+    click_store(data_dir, spec, doc)
+    return serve_on_loopback(data_dir, "--no-migrate")
+
+
+def click_store(data_dir: Path, spec: Any, doc: dict[str, Any], database_url: str = "") -> Any:
+    """A data folder with the store, an admin (bench-admin) and one mapped video per run of
+    ``doc`` (its pieces in the video's placement file), as the map job leaves them; its Settings
+    (metadata in ``database_url``; empty: SQLite in the folder)."""
     import hashlib
 
     from backend.accounts.models import Role
@@ -78,12 +88,11 @@ def _serve(data_dir: Path, spec: Any, doc: dict[str, Any]) -> tuple[subprocess.P
     from backend.core.settings import Settings
     from backend.db.migrate import upgrade
     from backend.db.session import session_scope
-    from backend.loadtest.bench import serve_on_loopback
     from backend.mapping.models import MappingState, MappingVideo
     from backend.mapping.service import placement_file
     from backend.stores.service import upsert_store
 
-    settings = Settings(data_dir=data_dir, database_url="")
+    settings = Settings(data_dir=data_dir, database_url=database_url)
     settings.ensure_dirs()
     upgrade(settings.sqlalchemy_url)
     with session_scope(settings.sqlalchemy_url) as db:
@@ -112,7 +121,7 @@ def _serve(data_dir: Path, spec: Any, doc: dict[str, Any]) -> tuple[subprocess.P
             f = placement_file(settings, mv)
             f.parent.mkdir(parents=True, exist_ok=True)
             f.write_text(json.dumps(one))
-    return serve_on_loopback(data_dir, "--no-migrate")
+    return settings
 
 
 def through_api(
