@@ -429,6 +429,8 @@ def bench_onboarding(
                 out["placement_reused"] = str(placement_in)
             else:
                 doc = map_parallel(spec, vids, root / "work", workers)
+                if keep:  # the mapping's own result, before anything can fail after it
+                    (root / "placement.json").write_text(json.dumps(doc))
             truth = mapping_truth(data)  # after mapping: the mapping never sees it
         t_map = time.perf_counter() - t0
         # placed by the search (a reused placement also holds the clicks it was given)
