@@ -46,7 +46,12 @@ MIN_MARGIN = 0.04  # cost gap to the best pose more than a metre away
 # Chosen by worker/sweeps/placement_margin.py on the egocart tour train-00: 6 fewer unanchored
 # placements (46 -> 40), the same 0 misplaced and 21 clicks once clicks chain again
 ALTERNATIVES = 4
-FAIR_RADIUS_M = float("inf")  # chained searches wider than this refine their alternatives too
+# chained searches wider than this (gaps over 2.8 s) refine their alternatives too, as the
+# whole-floor search does: a coarse margin of 0.041 let a piece chained 6 m wide into the
+# neighbouring aisle of the crosswise layout (held out; that is why this was looked at). Chosen by
+# worker/sweeps/chain_trust.py on the egocart tours (validation): 4-5 m cost no click there (42,
+# 0 misplaced either way, 87 instead of 90 placed before the clicks), 3 m and less 6 clicks more
+FAIR_RADIUS_M = 4.0
 SCAN_KEEP = 1500  # scan points kept per piece in the placement file (the refinement's sample)
 
 CHAIN_SPEED_MPS = 1.3  # walking pace and a little more
@@ -60,6 +65,9 @@ CHAIN_WIDE_M = 2.0
 # loose by a few degrees, and the cart turns at most about 90 deg/s during a break
 CHAIN_TURN_DEG = 25.0
 CHAIN_TURN_DEG_S = 90.0
+# a placed piece whose own fit costs more than this is no anchor for the pieces after it (they
+# chain from the last piece that fits well, across the longer gap, or search the whole floor)
+CHAIN_ANCHOR_MAX_COST = float("inf")
 
 ADMIN_METHODS = ("points", "moved")
 # an admin's piece shorter than this is no anchor for the pieces after it (its heading from two
@@ -83,6 +91,12 @@ class PlacementRules:
     recheck_cost: float = CHAIN_RECHECK_COST
     wide_m: float = CHAIN_WIDE_M
     rechain_min_path_m: float = RECHAIN_MIN_PATH_M
+    anchor_max_cost: float = CHAIN_ANCHOR_MAX_COST
+
+    def anchors(self, cost: float | None) -> bool:
+        """Whether the later pieces of a run may be chained from a placed piece of this cost
+        (None or NaN: an admin's pose, never scored by the search)."""
+        return cost is None or math.isnan(cost) or cost <= self.anchor_max_cost
 
 
 RULES = PlacementRules()
@@ -554,7 +568,8 @@ def _walk(
             d["placement"], d["candidate"], d["status"] = out, dict(out), "placed"
             changed.append(d["id"])
             moved.add(d["id"])
-            anchor, anchor_id = (piece, pl), d["id"]
+            if rules.anchors(pl.cost):
+                anchor, anchor_id = (piece, pl), d["id"]
         elif method == chained:  # chained from a piece that moved: no longer known
             d["placement"], d["candidate"], d["status"] = None, placement_json(pl), "needs points"
             moved.add(d["id"])
@@ -564,9 +579,10 @@ def _walk(
             last_placed = d["id"]
 
 
-def mark_chains(docs: list[dict[str, Any]]) -> None:
+def mark_chains(docs: list[dict[str, Any]], rules: PlacementRules = RULES) -> None:
     """Record on each chained placement of a run's pieces (in time order, as ``place_run`` placed
-    them) the piece it was chained from: the last placed piece before it."""
+    them) the piece it was chained from: the last placed piece before it that is an anchor
+    (``rules.anchors``)."""
     last: str | None = None
     for d in docs:
         pl = d.get("placement")
@@ -574,7 +590,8 @@ def mark_chains(docs: list[dict[str, Any]]) -> None:
             continue
         if pl.get("method") == "chain" and last is not None:
             pl["chained_from"] = last
-        last = d["id"]
+        if rules.anchors(pl.get("cost")):
+            last = d["id"]
 
 
 def plan_fit(doc: dict[str, Any]) -> dict[str, Any]:

@@ -364,3 +364,36 @@ def test_the_bench_admin_who_starts_with_the_longest_piece_gets_the_one_before_i
     methods = [d["placement"]["method"] for d in doc["pieces"]]
     assert (clicks, methods, again) == (3, ["chain-back", "points"], ["run.0"]), methods
     assert _placed_error(doc, pieces, truths, 0) < 0.3
+
+
+def test_a_piece_chained_across_a_long_gap_is_judged_against_refined_look_alikes(world) -> None:  # type: ignore[no-untyped-def]
+    """A run from the entrance up aisle 3, SfM broken for 4.4 s in the aisle: the next piece is
+    searched about 6 m around where the cart was, with any heading, among look-alike aisles. Its
+    look-alike margin is taken over refined alternatives, as the whole-floor search's is (on the
+    crosswise layout a coarse margin of 0.041 let such a piece into the neighbouring aisle); a
+    piece placed is placed right."""
+    from worker.mapping.pipeline import place_run
+    from worker.sim.store import aisle_centre_x
+
+    spec, planner, grids, rend = world
+    x = aisle_centre_x(3)
+    smp = drive(planner, spec.entrance, np.pi / 2, [[(1.45, 4.5), (x, 4.5), (x, 16.0)]])
+    inside = np.nonzero((np.abs(smp["x"] - x) < 0.1) & (smp["y"] > 5.5))[0]
+    cut = int(inside[np.argmax(smp["y"][inside] > 7.0)])
+    pieces, truths, depth_of = run_pieces(
+        smp, rend, [(0, cut), (cut + 11, len(smp["x"]))], [0.3, -1.0]
+    )
+
+    def second(fair_radius_m: float) -> tuple[bool, float, float]:
+        rules = PlacementRules(fair_radius_m=fair_radius_m)
+        res = place_run(spec, grids, pieces, depth_of, 10.0, CAM, rules=rules)
+        assert res[0][1], res[0]  # the first piece, from the entrance
+        pl, ok = res[1]
+        assert pl is not None and pl.method == "chain", pl
+        placed, _ = pl.apply(pieces[1].xy, pieces[1].uv)
+        return ok, float(np.median(np.linalg.norm(placed - truths[1], axis=1))), pl.margin
+
+    ok, err, margin = second(PlacementRules().fair_radius_m)  # the product's rule
+    assert not (ok and err > 0.5), (ok, err, margin)
+    _ok, _err, coarse = second(float("inf"))  # the rule before: the coarse margin
+    assert margin < coarse, (margin, coarse)

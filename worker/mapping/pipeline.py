@@ -206,7 +206,8 @@ def place_run(
         ok = pl is not None and accepted(pl, rules.min_margin)
         if ok:
             assert pl is not None
-            prev = (p, pl)
+            if rules.anchors(pl.cost):
+                prev = (p, pl)
         out.append((pl, ok))
     return out
 

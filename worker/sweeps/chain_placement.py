@@ -63,7 +63,7 @@ def replace_doc(
             d["placement"] = placement_json(pl) if ok else None
             d["status"] = "placed" if ok else "needs points"
             d["scan"] = None if scan is None else scan_json(scan)
-        mark_chains(ps)
+        mark_chains(ps, rules)
     return out
 
 

@@ -54,7 +54,7 @@ def run_setting(
     fair_radius_m: float,
     rechain_min_path_m: float | None,
 ) -> dict[str, Any]:
-    from worker.mapping.bench import click_stand_in, score_labels
+    from worker.mapping.bench import click_stand_in
 
     tot: dict[str, Any] = {"pieces": 0, "by_search": 0, "misplaced": 0, "clicks": 0}
     tot.update({"rechained": 0, "errors": [], "labelled": [], "misplaced_ids": []})
@@ -72,14 +72,23 @@ def run_setting(
         clicks, again = click_stand_in(
             doc, truth, spec, 0, rechain=rechain_min_path_m is not None, rules=rules
         )
-        tot["clicks"] += clicks
-        tot["rechained"] += len(again)
-        sc = score_labels(doc, truth)
-        tot["misplaced"] += len(sc["misplaced_pieces"])
-        tot["misplaced_ids"] += [m["piece"] for m in sc["misplaced_pieces"]]
-        tot["errors"].append(sc["pos_err_m"])
-        tot["labelled"].append(sc["labelled_frac"])
+        add_scores(tot, doc, truth, clicks, again)
     return tot
+
+
+def add_scores(
+    tot: dict[str, Any], doc: dict[str, Any], truth: dict[str, Any], clicks: int, again: list[str]
+) -> None:
+    """Add one store's clicks, re-chained pieces and label scores to a sweep row's totals."""
+    from worker.mapping.bench import score_labels
+
+    tot["clicks"] += clicks
+    tot["rechained"] += len(again)
+    sc = score_labels(doc, truth)
+    tot["misplaced"] += len(sc["misplaced_pieces"])
+    tot["misplaced_ids"] += [m["piece"] for m in sc["misplaced_pieces"]]
+    tot["errors"].append(sc["pos_err_m"])
+    tot["labelled"].append(sc["labelled_frac"])
 
 
 @click.command()
