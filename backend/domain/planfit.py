@@ -61,6 +61,11 @@ CHAIN_MAX_RADIUS_M = 10.0  # beyond this the whole floor is searched
 # misplaced pieces -> 0, 93 -> 95 of 105 placed without clicks; 0.09-0.12 gave the same result
 CHAIN_RECHECK_COST = 0.10
 CHAIN_WIDE_M = 2.0
+# the second look refines its look-alike alternatives when it is wider than this, as a first
+# search does. Tried 2026-12-21: refining them always (0) changed nothing on the egocart tours
+# (validation, worker/sweeps/chain_trust.py), and the crosswise piece it was meant for
+# (train-01.66, 1 s, 2.6 m off) stayed misplaced with 3 clicks more: not kept
+WIDE_FAIR_RADIUS_M = FAIR_RADIUS_M
 # a chained piece starts facing about where the previous one ended: SfM's first keyframes are
 # loose by a few degrees, and the cart turns at most about 90 deg/s during a break
 CHAIN_TURN_DEG = 25.0
@@ -88,6 +93,7 @@ class PlacementRules:
     min_margin: float = MIN_MARGIN
     alternatives: int = ALTERNATIVES
     fair_radius_m: float = FAIR_RADIUS_M
+    wide_fair_radius_m: float = WIDE_FAIR_RADIUS_M
     recheck_cost: float = CHAIN_RECHECK_COST
     wide_m: float = CHAIN_WIDE_M
     rechain_min_path_m: float = RECHAIN_MIN_PATH_M
@@ -438,7 +444,7 @@ def _anchored(
         # a poor fit near the anchor: the anchor piece's end may have drifted (scale creeps
         # down a long aisle). Look wider; take a clearly better pose there, and leave the piece
         # to the admin when it is not clear.
-        alts = rules.alternatives if r + wide_m > rules.fair_radius_m else 0
+        alts = rules.alternatives if r + wide_m > rules.wide_fair_radius_m else 0
         wide = search(g, xy, scan, anchor, r + wide_m, method, facing, uv0, alts)
         if wide.cost < pl.cost - 1e-6:  # a better pose further off
             if not accepted(wide, rules.min_margin):  # ... but not a clear one

@@ -16,7 +16,9 @@ followed. Its anchor had fitted the plan poorly (cost 0.136). Two rules, either 
 * ``fair_radius_m``: a chained search wider than this refines its look-alike alternatives before
   the margin is taken, as the whole-floor search does (today only the whole floor does);
 * ``anchor_max_cost``: a placed piece whose own fit costs more than this is no anchor; the next
-  pieces chain from the last piece that fits well, across the longer gap, or search the floor.
+  pieces chain from the last piece that fits well, across the longer gap, or search the floor;
+* ``wide_fair_radius_m``: the same as ``fair_radius_m`` for the second look (the search 2 m wider
+  when the fit near the anchor is poor), which used to share ``fair_radius_m``.
 
 Use it on validation stores only (the egocart layout's two tours). The held-out figures in
 docs/onboarding.md are the crosswise layout's tours and a random layout's (seed 11), placed once
@@ -40,20 +42,24 @@ from worker.sweeps.chain_placement import only_runs, placement_and_store_options
 from worker.sweeps.placement_margin import add_scores
 
 INF = float("inf")
-SETTINGS: list[tuple[float, float]] = [
-    # (fair radius in m, anchor max cost); (inf, inf) is the rule before this sweep
-    (INF, INF),
-    (5.0, INF),
-    (4.0, INF),
-    (3.0, INF),
-    (2.0, INF),
-    (1.5, INF),
-    (1.0, INF),
-    (INF, 0.15),
-    (INF, 0.12),
-    (INF, 0.10),
-    (4.0, 0.12),
-    (3.0, 0.12),
+SETTINGS: list[tuple[float, float, float]] = [
+    # (fair radius in m, anchor max cost, the second look's fair radius in m);
+    # (inf, inf, inf) is the rule before this sweep
+    (INF, INF, INF),
+    (5.0, INF, 5.0),
+    (4.0, INF, 4.0),
+    (3.0, INF, 3.0),
+    (2.0, INF, 2.0),
+    (1.5, INF, 1.5),
+    (1.0, INF, 1.0),
+    (INF, 0.15, INF),
+    (INF, 0.12, INF),
+    (INF, 0.10, INF),
+    (4.0, 0.12, 4.0),
+    (3.0, 0.12, 3.0),
+    # the second look always refines (for the crosswise piece train-01.66; not kept: the same on
+    # validation, and .66 stayed misplaced)
+    (4.0, INF, 0.0),
 ]
 
 
@@ -87,9 +93,9 @@ def run_rules(
 @placement_and_store_options
 @click.option("--json", "json_out", type=click.Path(path_type=Path, dir_okay=False))
 @click.option(
-    "--setting", "only", multiple=True, metavar="FAIR:ANCHOR",
-    help="Only these settings (e.g. inf:inf 4:inf): a held-out store is placed with the rule "
-    "before and the chosen one, never swept.",
+    "--setting", "only", multiple=True, metavar="FAIR:ANCHOR[:WIDE]",
+    help="Only these settings (e.g. inf:inf:inf 4:inf:0; WIDE defaults to FAIR): a held-out "
+    "store is placed with the rule before and the chosen one, never swept.",
 )  # fmt: skip
 def main(
     placements: tuple[Path, ...],
@@ -108,19 +114,27 @@ def main(
         add_scans(doc, spec)
         stores.append((doc, spec, mapping_truth(d)))
     print(
-        "fair r  anchor cost | pieces  by search  misplaced  clicks  rechained | labelled |"
+        "fair r  anchor cost  2nd look r | pieces  by search  misplaced  clicks  rechained | labelled |"
         " pos mean/p90/max per store"
     )
     rows = []
-    settings = [tuple(float(v) for v in o.split(":")) for o in only] if only else SETTINGS
-    for fair, anchor_cost in settings:
-        rules = replace(RULES, fair_radius_m=fair, anchor_max_cost=anchor_cost)
+    settings = SETTINGS
+    if only:
+        vals = [[float(v) for v in o.split(":")] for o in only]
+        settings = [(v[0], v[1], v[2] if len(v) > 2 else v[0]) for v in vals]
+    for fair, anchor_cost, wide_fair in settings:
+        rules = replace(
+            RULES, fair_radius_m=fair, anchor_max_cost=anchor_cost, wide_fair_radius_m=wide_fair
+        )
         t0 = time.perf_counter()
         tot = run_rules(stores, rules)
         tot["seconds"] = round(time.perf_counter() - t0, 1)
-        rows.append({"fair_radius_m": fair, "anchor_max_cost": anchor_cost, **tot})
+        rows.append(
+            {"fair_radius_m": fair, "anchor_max_cost": anchor_cost,
+             "wide_fair_radius_m": wide_fair, **tot}
+        )  # fmt: skip
         print(
-            f"{fair:6.1f} {anchor_cost:12.2f} | {tot['pieces']:6d} {tot['by_search']:10d}"
+            f"{fair:6.1f} {anchor_cost:12.2f} {wide_fair:11.1f} | {tot['pieces']:6d} {tot['by_search']:10d}"
             f" {tot['misplaced']:10d} {tot['clicks']:7d} {tot['rechained']:10d} | "
             + " ".join(f"{x:.3f}" for x in tot["labelled"])
             + " | "
