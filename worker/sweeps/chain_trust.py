@@ -11,10 +11,11 @@ ground truth (`worker.sim.truth`).
 Why (2026-12-21): on the crosswise layout, held out, a piece chained across a 4.3 s gap was
 searched 6 m around its anchor with any heading, passed the look-alike test with a coarse margin of
 0.041 (threshold 0.04) and landed in the neighbouring aisle, and four pieces chained from it
-followed. Its anchor had fitted the plan poorly (cost 0.136). Two rules, either or both:
+followed. Its anchor had fitted the plan poorly (cost 0.136). The rules swept:
 
 * ``fair_radius_m``: a chained search wider than this refines its look-alike alternatives before
-  the margin is taken, as the whole-floor search does (today only the whole floor does);
+  the margin is taken, as the whole-floor search does (before this sweep only the whole floor
+  did; 4 m was chosen);
 * ``anchor_max_cost``: a placed piece whose own fit costs more than this is no anchor; the next
   pieces chain from the last piece that fits well, across the longer gap, or search the floor;
 * ``wide_fair_radius_m``: the same as ``fair_radius_m`` for the second look (the search 2 m wider
@@ -73,7 +74,7 @@ def run_rules(
     tot.update({"rechained": 0, "errors": [], "labelled": [], "misplaced_ids": []})
     tot.update({"longest_clicks": 0, "longest_misplaced_ids": []})
     for doc0, spec, truth in stores:
-        placed = replace_doc(spec, copy.deepcopy(doc0), rules)
+        placed = replace_doc(spec, doc0, rules)  # a copy: doc0 stays as read
         tot["pieces"] += len(placed["pieces"])
         tot["by_search"] += sum(d["status"] == "placed" for d in placed["pieces"])
         doc = copy.deepcopy(placed)
@@ -81,7 +82,7 @@ def run_rules(
         add_scores(tot, doc, truth, clicks, again)
         # an admin who always clicks the longest waiting piece next (the backward walk places
         # the pieces before it): the bench's ``longest_first``
-        longest = copy.deepcopy(placed)
+        longest = placed  # not needed after this
         clicks, _ = click_stand_in(longest, truth, spec, 0, rules=rules, order="longest")
         tot["longest_clicks"] += clicks
         bad = score_labels(longest, truth)["misplaced_pieces"]
