@@ -17,6 +17,13 @@ import numpy as np
 from backend.domain.spec import StoreSpec
 from backend.domain.zones import points_in_polygon
 
+# an admin's points that a piece's own path fits worse than this (mean metres) do not place it:
+# the path from the video is wrong there (a depth scale or a bend that SfM got wrong), or a click
+# is. The fit is kept as the piece's candidate and the piece keeps what it had; the store page
+# says so. Chosen by worker/sweeps/chain_trust.py (``points_max_residual_m``); see
+# docs/onboarding.md
+POINTS_MAX_RESIDUAL_M = 0.5
+
 
 @dataclass
 class Piece:
@@ -175,8 +182,14 @@ def set_points(
     piece_id: str,
     pairs: list[tuple[int, float, float]],
     spec: StoreSpec | None = None,
+    max_residual_m: float = POINTS_MAX_RESIDUAL_M,
 ) -> dict[str, Any]:
-    """The admin's correction: keyframe -> plan point pairs place (or re-place) a piece."""
+    """The admin's correction: keyframe -> plan point pairs place (or re-place) a piece.
+
+    Points the piece's path fits worse than ``max_residual_m`` (mean) place nothing: their fit
+    becomes the piece's candidate, marked ``misfit``, and the piece keeps its placement (or keeps
+    waiting), so neither its labels nor the pieces chained from it stand on a path that does not
+    match the store."""
     for d in doc["pieces"]:
         if d["id"] == piece_id:
             piece = piece_from_doc(d)
@@ -186,10 +199,32 @@ def set_points(
             out = placement_json(pl)
             assert out is not None
             out["points"] = [[int(f), float(x), float(y)] for f, x, y in pairs]
+            if pl.residual_m > max_residual_m:
+                d["candidate"] = {**out, "misfit": True, "max_residual_m": max_residual_m}
+                return d
+            if misfit(d):
+                d["candidate"] = dict(out)
             d["placement"] = out
             d["status"] = "placed"
             return d
     raise KeyError(f"no piece {piece_id!r} in the placement")
+
+
+def misfit(d: dict[str, Any]) -> bool:
+    """Whether the admin's last points on this piece did not fit its path (``set_points``)."""
+    return bool((d.get("candidate") or {}).get("misfit"))
+
+
+def misfit_text(d: dict[str, Any]) -> str:
+    """What the store page and the CLI say about points that did not fit a piece's path."""
+    c = d.get("candidate") or {}
+    return (
+        f"the points do not fit piece {d['id']}'s path from the video (mean residual "
+        f"{c.get('residual_m')} m, more than {c.get('max_residual_m')} m), so they place nothing: "
+        "the path is likely wrong there (a bend or a depth scale that Structure from Motion got "
+        "wrong). Check the points, drag the piece into place if it looks right, or re-record "
+        "this stretch"
+    )
 
 
 def nudge_piece(

@@ -31,7 +31,14 @@ import numpy as np
 from scipy.ndimage import distance_transform_edt
 
 from backend.domain.floor import Grid, blocked
-from backend.domain.placement import Piece, Placement, piece_from_doc, placement_json
+from backend.domain.placement import (
+    POINTS_MAX_RESIDUAL_M,
+    Piece,
+    Placement,
+    misfit,
+    piece_from_doc,
+    placement_json,
+)
 from backend.domain.spec import StoreSpec
 
 CELL_M = 0.05
@@ -74,6 +81,15 @@ CHAIN_TURN_DEG_S = 90.0
 # chain from the last piece that fits well, across the longer gap, or search the whole floor)
 CHAIN_ANCHOR_MAX_COST = float("inf")
 
+# two rules for chains re-made after a click, off: swept by worker/sweeps/chain_trust.py on the
+# seed-11 random layout's tours (validation, 2026-12-21; docs/onboarding.md). A chain stops once
+# the gaps it bridged since the admin's piece add up to more than this many seconds (3-8 s: one
+# misplaced piece more and 6-9 more clicks) ...
+CHAIN_MAX_GAP_SUM_S = float("inf")
+# ... or at a piece the whole-floor search placed (past its look-alike test) when the chained pose
+# is more than this many metres (mean over its path) from that pose (1-2 m: no change)
+RECHAIN_SEARCH_CONFLICT_M = float("inf")
+
 ADMIN_METHODS = ("points", "moved")
 # an admin's piece shorter than this is no anchor for the pieces after it (its heading from two
 # clicks is loose): chosen by worker/sweeps/placement_margin.py on the egocart tour train-00
@@ -98,6 +114,9 @@ class PlacementRules:
     wide_m: float = CHAIN_WIDE_M
     rechain_min_path_m: float = RECHAIN_MIN_PATH_M
     anchor_max_cost: float = CHAIN_ANCHOR_MAX_COST
+    points_max_residual_m: float = POINTS_MAX_RESIDUAL_M
+    max_gap_sum_s: float = CHAIN_MAX_GAP_SUM_S
+    search_conflict_m: float = RECHAIN_SEARCH_CONFLICT_M
 
     def anchors(self, cost: float | None) -> bool:
         """Whether the later pieces of a run may be chained from a placed piece of this cost
@@ -550,6 +569,7 @@ def _walk(
     """One direction of ``rechain_after``: ``pieces`` in walking order, away from the anchor."""
     last_placed = anchor_id
     chained = "chain-back" if back else "chain"
+    gap_sum = 0.0  # seconds of gap bridged since the admin's piece, along the anchors
     for d in pieces:
         pl_now = d.get("placement")
         method = None if pl_now is None else pl_now.get("method")
@@ -561,13 +581,22 @@ def _walk(
             break  # its anchor stands: so does the rest of the run
         scan = scan_of(d)
         piece = piece_from_doc(d)
-        if scan is None or not math.isfinite(piece.scale):
-            continue
+        if scan is None or not math.isfinite(piece.scale) or misfit(d):
+            continue  # nothing to search with, or the admin's points showed its path is wrong
+        gap = _gap_s(anchor[0], piece, fps, back)
+        if gap_sum + gap > rules.max_gap_sum_s:
+            break  # the chain has bridged too much since the admin's piece
         find = chain_search_back if back else chain_search
         pl = find(g, anchor, piece, scan, fps, rules)
         if pl is None:
             break  # too long a gap: nothing ties the rest of the run to the admin's piece
         if accepted(pl, rules.min_margin):
+            if (
+                pl_now
+                and method == "search"
+                and _apart_m(piece, pl, pl_now) > rules.search_conflict_m
+            ):
+                break  # the whole-floor search placed it elsewhere: the chain has drifted
             out = placement_json(pl)
             assert out is not None
             out["chained_from"] = anchor_id
@@ -576,6 +605,7 @@ def _walk(
             moved.add(d["id"])
             if rules.anchors(pl.cost):
                 anchor, anchor_id = (piece, pl), d["id"]
+                gap_sum += gap
         elif method == chained:  # chained from a piece that moved: no longer known
             d["placement"], d["candidate"], d["status"] = None, placement_json(pl), "needs points"
             moved.add(d["id"])
@@ -583,6 +613,23 @@ def _walk(
             d["candidate"] = placement_json(pl)
         if d.get("placement") is not None:
             last_placed = d["id"]
+
+
+def _apart_m(p: Piece, pl: Placement, other: dict[str, Any]) -> float:
+    """Mean distance (m) between a piece's keyframes placed by ``pl`` and by a stored placement."""
+    a = pl.apply(p.xy, p.uv)[0]
+    b = p.xy @ np.asarray(other["R"], np.float64).T + np.asarray(other["t"], np.float64)
+    return float(np.linalg.norm(a - b, axis=1).mean())
+
+
+def _gap_s(anchor: Piece, p: Piece, fps: float, back: bool) -> float:
+    """Seconds between the anchor piece and ``p`` (0 where they overlap), the chained search's
+    way: forward from the anchor's keyframe at ``p``'s start, backward from the one at its end."""
+    if back:
+        k = max(int(np.searchsorted(anchor.frames, p.frames[-1], side="right")) - 1, 0)
+        return max(0.0, (int(anchor.frames[k]) - int(p.frames[-1])) / fps)
+    k = min(int(np.searchsorted(anchor.frames, p.frames[0])), len(anchor.frames) - 1)
+    return max(0.0, (int(p.frames[0]) - int(anchor.frames[k])) / fps)
 
 
 def mark_chains(docs: list[dict[str, Any]], rules: PlacementRules = RULES) -> None:

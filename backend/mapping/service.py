@@ -20,7 +20,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from backend.core.settings import Settings
-from backend.domain.placement import Nudge, set_points
+from backend.domain.placement import Nudge, misfit, misfit_text, set_points
 from backend.domain.placement import nudge_piece as domain_nudge_piece
 from backend.domain.planfit import PlanGrids, rechain_after, rescore
 from backend.domain.spec import StoreSpec
@@ -325,7 +325,9 @@ def set_piece_points(
     points = [(int(p[0]), float(p[1]), float(p[2])) for p in pairs]
 
     def change(doc: dict[str, Any], spec: StoreSpec) -> dict[str, Any]:
-        set_points(doc, piece_id, points, spec)
+        d = set_points(doc, piece_id, points, spec)
+        if misfit(d):  # nothing moved: nothing to score or chain again
+            return {**d, "rechained": [], "message": misfit_text(d)}
         return after_admin(doc, piece_id, spec)
 
     return _update_piece(db, settings, store_id, piece_id, change)

@@ -397,3 +397,44 @@ def test_a_piece_chained_across_a_long_gap_is_judged_against_refined_look_alikes
     assert not (ok and err > 0.5), (ok, err, margin)
     _ok, _err, coarse = second(float("inf"))  # the rule before: the coarse margin
     assert margin < coarse, (margin, coarse)
+
+
+def test_points_that_do_not_fit_a_pieces_path_place_nothing_and_chain_nothing(world) -> None:  # type: ignore[no-untyped-def]
+    """The broken aisle run, but SfM got the first piece's path wrong: it comes out 1.5 times too
+    long (a wrong depth scale; on a random layout such pieces were most of the pieces placed in
+    the neighbouring aisle). The admin's two clicks at its true ends cannot both fit it. The
+    points place nothing: the piece keeps waiting, with their fit kept as its candidate and
+    marked, and the piece after it is not chained from it. The same clicks on the true path place
+    the piece and chain the next one, and a later good click clears the mark."""
+    from backend.domain.placement import POINTS_MAX_RESIDUAL_M, misfit, misfit_text, set_points
+    from backend.domain.planfit import rechain_after
+
+    spec, planner, grids, rend = world
+    doc, pieces, truths = broken_aisle_run(spec, planner, grids, rend)
+    good = copy.deepcopy(doc)
+    d0 = doc["pieces"][0]
+    xy = np.asarray(d0["xy"])
+    d0["xy"] = (xy[0] + 1.5 * (xy - xy[0])).tolist()
+    fr = pieces[0].frames
+    ends = [(int(fr[k]), *truths[0][k]) for k in (0, len(fr) - 1)]
+    before = copy.deepcopy(doc["pieces"][1])
+
+    d = set_points(doc, "run.0", ends, spec)
+    assert misfit(d) and d["placement"] is None and d["status"] == "needs points", d["candidate"]
+    assert d["candidate"]["residual_m"] > POINTS_MAX_RESIDUAL_M
+    assert d["candidate"]["method"] == "points" and len(d["candidate"]["points"]) == 2
+    assert "re-record" in misfit_text(d)
+    assert rechain_after(doc, "run.0", grids) == []
+    assert doc["pieces"][1] == before
+
+    d = set_points(good, "run.0", ends, spec)
+    assert not misfit(d) and d["status"] == "placed"
+    assert d["placement"]["residual_m"] < POINTS_MAX_RESIDUAL_M / 2
+    assert rechain_after(good, "run.0", grids) == ["run.1"]
+
+    # the admin clicks the misfit piece again, on points its path does fit: placed, unmarked
+    pl = good["pieces"][0]["placement"]
+    at = np.asarray(d0["xy"]) @ np.asarray(pl["R"]).T + np.asarray(pl["t"])
+    d = set_points(doc, "run.0", [(int(fr[0]), *at[0]), (int(fr[-1]), *at[-1])], spec)
+    assert d["status"] == "placed" and not misfit(d), d["candidate"]
+    assert d["placement"]["residual_m"] < 0.01

@@ -68,3 +68,30 @@ def test_points_on_a_piece_place_the_next_one_of_its_run(
     moved = r.json()["placement"]
     assert moved["method"] == "moved" and moved["blocked_frac"] > 0.5
     assert moved["scan_m"] > after["run.1"]["placement"]["scan_m"] + 0.1, moved
+
+
+def test_points_the_pieces_path_cannot_fit_are_refused_in_words(
+    client: TestClient, run: tuple[dict[str, Any], list[Any], list[np.ndarray]]
+) -> None:
+    """The admin's second click lands 1.6 m past where the piece ends (or SfM made its path too
+    long): no rigid pose fits both points. Nothing is placed or chained, the answer says why, and
+    the store page keeps the fit as the piece's candidate, marked, with the piece still waiting."""
+    _doc, pieces, truths = run
+    csrf = {"X-CSRF-Token": login(client, "admin")}
+    before = {p["id"]: p for p in client.get("/api/stores/demo/mapping").json()["pieces"]}
+    fr = pieces[0].frames
+    far = truths[0][-1] + 1.6 * (truths[0][-1] - truths[0][0]) / np.linalg.norm(
+        truths[0][-1] - truths[0][0]
+    )
+    pairs = [[int(fr[0]), *map(float, truths[0][0])], [int(fr[-1]), *map(float, far)]]
+    r = client.post(
+        "/api/stores/demo/mapping/pieces/run.0/points", json={"pairs": pairs}, headers=csrf
+    )
+    assert r.status_code == 200, r.text
+    body = r.json()
+    assert body["rechained"] == [] and body["placement"] is None, body
+    assert body["candidate"]["misfit"] is True and body["candidate"]["residual_m"] > 0.5
+    assert "do not fit" in body["message"] and "re-record" in body["message"]
+    after = {p["id"]: p for p in client.get("/api/stores/demo/mapping").json()["pieces"]}
+    assert after["run.0"]["status"] == "needs points" and after["run.0"]["placement"] is None
+    assert after["run.1"]["placement"] == before["run.1"]["placement"]

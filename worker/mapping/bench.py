@@ -126,8 +126,10 @@ def click_stand_in(
         p = waiting[0] if order == "time" else max(waiting, key=lambda d: len(d["frames"]))
         clicked.add(p["id"])
         pairs = stand_in_points(p, truth, rng)
-        set_points(doc, p["id"], pairs, spec)
+        set_points(doc, p["id"], pairs, spec, (rules or RULES).points_max_residual_m)
         clicks += len(pairs)
+        if p["status"] != "placed":
+            continue  # the points do not fit the piece's path: it stays out of the labels
         if g is not None:
             rescore(p, g)
             again += rechain_after(doc, p["id"], g, rules or RULES)

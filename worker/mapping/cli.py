@@ -145,6 +145,7 @@ def points_cmd(
     """Place a piece from keyframe -> floor-plan point pairs (the admin's correction); with
     --store-json, score it on the plan and search again, chained from it, the later pieces of its
     run (as the store page does)."""
+    from backend.domain.placement import misfit, misfit_text
     from backend.domain.planfit import PlanGrids, rechain_after, rescore
     from worker.mapping.pipeline import load_doc, set_points
 
@@ -158,6 +159,9 @@ def points_cmd(
         d = set_points(doc, piece_id, parsed, spec)
     except (KeyError, ValueError) as exc:
         raise click.ClickException(str(exc)) from exc
+    if misfit(d):
+        placement.write_text(json.dumps(doc))  # the fit is kept as the piece's candidate
+        raise click.ClickException(misfit_text(d))
     again: list[str] = []
     if spec is not None:
         g = PlanGrids.for_spec(spec)

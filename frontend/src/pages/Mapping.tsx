@@ -198,8 +198,13 @@ export function MappingPage({ id }: { id: string }) {
     });
     if (r.error) setMsg({ error: true, text: errorText(r.error, r.response.status) });
     else {
-      const res = (r.data as { placement?: { residual_m?: number } }).placement?.residual_m;
-      setMsg({ error: false, text: `Piece ${sel.id} placed from your points; residual ${num(res)} m.${rechainedText(r.data)}` });
+      const data = r.data as { placement?: { residual_m?: number }; candidate?: { misfit?: boolean }; message?: string };
+      if (data.candidate?.misfit) {
+        // the piece's own path does not fit the points: nothing was placed or chained
+        setMsg({ error: true, text: `Piece ${sel.id} not placed: ${data.message ?? "the points do not fit its path"}.` });
+      } else {
+        setMsg({ error: false, text: `Piece ${sel.id} placed from your points; residual ${num(data.placement?.residual_m)} m.${rechainedText(r.data)}` });
+      }
       reloadDoc();
     }
   }
@@ -332,7 +337,7 @@ export function MappingPage({ id }: { id: string }) {
                     <td data-testid={`blocked-${p.id}`}>{typeof pl.blocked_frac === "number" ? `${(100 * pl.blocked_frac).toFixed(0)} %` : "–"}</td>
                     <td>{num(pl.scan_m)}</td>
                     <td>{pl.margin === "inf" ? "unique" : num(pl.margin)}</td>
-                    <td data-testid={`residual-${p.id}`}>{num(pl.residual_m)}</td>
+                    <td data-testid={`residual-${p.id}`}>{num(pl.residual_m)}{pl.misfit === true && !p.placement ? " (points do not fit)" : ""}</td>
                     <td>
                       {admin && (
                         <button type="button" onClick={() => { setSelected(p.id === selected ? null : p.id); setClicks([]); }}>
