@@ -22,7 +22,7 @@ followed. Its anchor had fitted the plan poorly (cost 0.136). The rules swept:
   when the fit near the anchor is poor), which used to share ``fair_radius_m``.
 
 Second round (2026-12-21, later): on the random layout of seed 11 (held out the session before,
-validation since), 9 of 124 pieces were misplaced, and 7 of them were pieces whose path from SfM
+validation since), 9 of 124 pieces were misplaced, and 8 of them were pieces whose path from SfM
 is itself wrong (a best rigid fit to the truth leaves 0.3-1.1 m) or pieces chained from one. The
 rules swept, with ``--setting name=value`` (``--lineage`` writes every placed piece's anchor, gap,
 search radius, fit and true error, ``lineage_rows``):
