@@ -83,3 +83,49 @@ def test_a_frame_without_a_face_is_left_alone() -> None:
     cv2.rectangle(img, (40, 40), (280, 200), (30, 60, 160), -1)  # a shelf-coloured block
     out, n = blur_faces(img)
     assert n == 0 and np.array_equal(out, img)
+
+
+def test_thumbnail_threads_starting_at_once_load_the_face_models_one_at_a_time(
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """OpenCV's TFLite importer fills its operator table on first use without a lock; a CI run
+    once saw a worker's second thread fail to load BlazeFace meanwhile ("Unsupported operator
+    type RELU") and the job take a retry. Six threads that each need their own network, started
+    together, never load two at once, and every one of them gets a working detector."""
+    import threading
+    import time
+
+    from worker.privacy.blazeface import FULL_RANGE, Detector
+
+    real = cv2.dnn.readNetFromTFLite
+    inside, most = 0, 0
+    count = threading.Lock()
+
+    def slow_load(path: str) -> cv2.dnn.Net:
+        nonlocal inside, most
+        with count:
+            inside += 1
+            most = max(most, inside)
+        time.sleep(0.05)  # wide enough for the others to arrive
+        try:
+            return real(path)
+        finally:
+            with count:
+                inside -= 1
+
+    monkeypatch.setattr(cv2.dnn, "readNetFromTFLite", slow_load)
+    det = Detector(FULL_RANGE)
+    start = threading.Barrier(6)
+    scores: list[float] = []
+
+    def one() -> None:
+        start.wait()
+        scores.append(float(det.scores_and_boxes(np.zeros((120, 160, 3), np.uint8))[0].max()))
+
+    threads = [threading.Thread(target=one) for _ in range(6)]
+    for t in threads:
+        t.start()
+    for t in threads:
+        t.join()
+    assert most == 1, f"{most} models were loaded at once"
+    assert len(scores) == 6 and all(0.0 <= s <= 1.0 for s in scores), scores

@@ -25,6 +25,11 @@ import cv2
 import numpy as np
 
 MODELS_DIR = Path(__file__).with_name("models")
+# OpenCV's TFLite importer fills its table of operator parsers on first use without a lock: a
+# second thread loading a model meanwhile sees part of the table and fails ("Unsupported operator
+# type RELU ... populateNet", seen once in a CI run of tests/reliability/test_crash_safety.py,
+# where the thumbnail threads load their nets at the same time). Loads go one at a time.
+_LOAD = threading.Lock()
 
 
 @dataclass(frozen=True)
@@ -62,7 +67,8 @@ class Detector:
     def _net(self) -> tuple[cv2.dnn.Net, tuple[str, ...]]:
         net = getattr(self._local, "net", None)
         if net is None:
-            net = cv2.dnn.readNetFromTFLite(str(self.path))
+            with _LOAD:
+                net = cv2.dnn.readNetFromTFLite(str(self.path))
             names = tuple(net.getUnconnectedOutLayersNames())
             self._local.net = net
             self._local.names = names
