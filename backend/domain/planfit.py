@@ -405,11 +405,8 @@ def chain_search(
     starts (as far as a cart rolls in the gap, facing about the same way); None when the gap is
     too long for that to limit anything (search the whole floor instead)."""
     pp, ppl = prev
-    # where the previous piece was at this piece's start: its last keyframe, or, where the two
-    # overlap (sub-models of one segment can share keyframes), its keyframe at this piece's start
-    k = min(int(np.searchsorted(pp.frames, p.frames[0])), len(pp.frames) - 1)
+    k, gap_s = _tie(pp, p, fps, back=False)
     ends, facings = ppl.apply(pp.xy[k : k + 1], pp.uv[k : k + 1])
-    gap_s = max(0.0, (p.frames[0] - pp.frames[k]) / fps)
     return _anchored(g, p.xy, p.uv[0], scan, ends[0], facings[0], gap_s, "chain", rules)
 
 
@@ -426,9 +423,8 @@ def chain_search_back(
     same way (method ``chain-back``). The admin may place any piece first; the waiting pieces
     before it hang on it as the later ones do."""
     nq, npl = nxt
-    k = max(int(np.searchsorted(nq.frames, p.frames[-1], side="right")) - 1, 0)
+    k, gap_s = _tie(nq, p, fps, back=True)
     starts, facings = npl.apply(nq.xy[k : k + 1], nq.uv[k : k + 1])
-    gap_s = max(0.0, (nq.frames[k] - p.frames[-1]) / fps)
     # the search ties a piece's first keyframe to the anchor: hand it the path last to first
     # (a rigid pose does not depend on the order of the points it moves)
     xy = np.ascontiguousarray(p.xy[::-1])
@@ -583,7 +579,7 @@ def _walk(
         piece = piece_from_doc(d)
         if scan is None or not math.isfinite(piece.scale) or misfit(d):
             continue  # nothing to search with, or the admin's points showed its path is wrong
-        gap = _gap_s(anchor[0], piece, fps, back)
+        gap = _tie(anchor[0], piece, fps, back)[1]
         if gap_sum + gap > rules.max_gap_sum_s:
             break  # the chain has bridged too much since the admin's piece
         find = chain_search_back if back else chain_search
@@ -591,11 +587,7 @@ def _walk(
         if pl is None:
             break  # too long a gap: nothing ties the rest of the run to the admin's piece
         if accepted(pl, rules.min_margin):
-            if (
-                pl_now
-                and method == "search"
-                and _apart_m(piece, pl, pl_now) > rules.search_conflict_m
-            ):
+            if pl_now and method == "search" and _apart_m(piece, pl, d) > rules.search_conflict_m:
                 break  # the whole-floor search placed it elsewhere: the chain has drifted
             out = placement_json(pl)
             assert out is not None
@@ -615,21 +607,25 @@ def _walk(
             last_placed = d["id"]
 
 
-def _apart_m(p: Piece, pl: Placement, other: dict[str, Any]) -> float:
-    """Mean distance (m) between a piece's keyframes placed by ``pl`` and by a stored placement."""
-    a = pl.apply(p.xy, p.uv)[0]
-    b = p.xy @ np.asarray(other["R"], np.float64).T + np.asarray(other["t"], np.float64)
-    return float(np.linalg.norm(a - b, axis=1).mean())
+def _apart_m(p: Piece, pl: Placement, d: dict[str, Any]) -> float:
+    """Mean distance (m) between a piece's keyframes placed by ``pl`` and by its stored placement."""
+    stored = _placement_of(d)
+    assert stored is not None
+    return float(
+        np.linalg.norm(pl.apply(p.xy, p.uv)[0] - stored.apply(p.xy, p.uv)[0], axis=1).mean()
+    )
 
 
-def _gap_s(anchor: Piece, p: Piece, fps: float, back: bool) -> float:
-    """Seconds between the anchor piece and ``p`` (0 where they overlap), the chained search's
-    way: forward from the anchor's keyframe at ``p``'s start, backward from the one at its end."""
+def _tie(anchor: Piece, p: Piece, fps: float, back: bool) -> tuple[int, float]:
+    """The anchor's keyframe a chained search ties ``p`` to, and the seconds between them (0
+    where they overlap). Forward: the anchor's last keyframe, or, where the two overlap (sub-models
+    of one segment can share keyframes), its keyframe at ``p``'s start. Backward: its first
+    keyframe, or its keyframe at ``p``'s end."""
     if back:
         k = max(int(np.searchsorted(anchor.frames, p.frames[-1], side="right")) - 1, 0)
-        return max(0.0, (int(anchor.frames[k]) - int(p.frames[-1])) / fps)
+        return k, max(0.0, (int(anchor.frames[k]) - int(p.frames[-1])) / fps)
     k = min(int(np.searchsorted(anchor.frames, p.frames[0])), len(anchor.frames) - 1)
-    return max(0.0, (int(p.frames[0]) - int(anchor.frames[k])) / fps)
+    return k, max(0.0, (int(p.frames[0]) - int(anchor.frames[k])) / fps)
 
 
 def mark_chains(docs: list[dict[str, Any]], rules: PlacementRules = RULES) -> None:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import threading
 from functools import lru_cache
 
 import numpy as np
@@ -28,17 +27,8 @@ SURE = 0.5
 ZOOM = 3.0
 
 
-_BUILD = threading.Lock()
-
-
-def _detectors() -> tuple[Detector, ...]:
-    """Both models, built once per process, whichever thread asks first."""
-    with _BUILD:
-        return _built()
-
-
 @lru_cache(maxsize=1)
-def _built() -> tuple[Detector, ...]:
+def _detectors() -> tuple[Detector, ...]:
     return tuple(Detector(m) for m in MODELS)
 
 
