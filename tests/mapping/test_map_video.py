@@ -79,6 +79,10 @@ def test_mapping_video_becomes_labels_without_poses(
         assert res.exit_code == 0, res.output + repr(res.exception)
         summary = json.loads(res.stdout.strip().splitlines()[-1])
         assert summary["placed"] >= 1
+        # each piece left for the admin is named with the command that places it, on one line
+        for p in json.loads(placement.read_text())["pieces"]:
+            if p["status"] != "placed":
+                assert f"--piece {p['id']} --pair FRAME:X:Y ..." in res.output, res.output
         out = tmp_path / "labels"
         res = runner.invoke(
             main,

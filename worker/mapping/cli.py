@@ -85,7 +85,8 @@ def run_cmd(
 
     from worker.mapping.pipeline import map_runs
 
-    console = Console(stderr=True)
+    # no emoji codes: ":X:" in "--pair FRAME:X:Y" would print as a red cross
+    console = Console(stderr=True, emoji=False)
     spec = _store(store_id, store_json)
     os.environ.setdefault("OMP_NUM_THREADS", str(threads))
     with tempfile.TemporaryDirectory(prefix="egocart-map-") as tmp:
@@ -125,7 +126,8 @@ def run_cmd(
         if p["status"] != "placed":
             console.print(
                 f"  {p['id']} {p['span_s'][0]:.1f}-{p['span_s'][1]:.1f} s: needs points "
-                f"(`egocart map points --piece {p['id']} --pair FRAME:X:Y ...`)"
+                f"(`egocart map points --piece {p['id']} --pair FRAME:X:Y ...`)",
+                soft_wrap=True,  # the command stays on one line, to be copied
             )
     click.echo(json.dumps({"placement": str(out_path), **s}))
 
