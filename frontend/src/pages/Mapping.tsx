@@ -1,7 +1,7 @@
 // Store onboarding (issue 13): mapping videos -> pieces placed on the floor plan by the worker ->
 // the admin checks them, corrects a piece (drag, turn, mirror, or two points), and accepts (labels +
 // a trained model); the store's model versions are listed and switched here too.
-import { useRef, useState } from "preact/hooks";
+import { useEffect, useRef, useState } from "preact/hooks";
 import { api, csrfToken, errorText, load, type Job, type Schemas } from "../api/client";
 import { can, useAuth } from "../auth";
 import { useLoad } from "../stores";
@@ -60,18 +60,36 @@ const METHOD_WORDS: Record<string, string> = {
   moved: "your drag / turn",
 };
 
-function placedBy(pl: Record<string, unknown>): string {
+function placedBy(pl: Record<string, unknown>, name: (id: string) => string): string {
   const m = String(pl.method ?? "");
   const words = METHOD_WORDS[m] ?? m;
-  return typeof pl.chained_from === "string" ? `${words} (${pl.chained_from})` : words;
+  return typeof pl.chained_from === "string" ? `${words} (${name(pl.chained_from)})` : words;
 }
 
 // After the admin places a piece, the API searches the pieces of its run that hung on it again,
 // chained from it (later ones and earlier ones): say which ones moved, so the admin looks at them.
-function rechainedText(data: unknown): string {
+function rechainedText(data: unknown, name: (id: string) => string): string {
   const ids = (data as { rechained?: string[] }).rechained ?? [];
   if (ids.length === 0) return "";
-  return ` Placed from it by the search: ${ids.join(", ")}.`;
+  return ` Placed from it by the search: ${ids.map(name).join(", ")}.`;
+}
+
+const FINAL = new Set(["succeeded", "failed", "cancelled"]);
+const POLL_MS = 2000;
+
+// A running job's bar: where it is waiting, or its stage and percent (the worker reports both).
+function JobBar({ job, label }: { job: Job; label: string }) {
+  const pct = Math.round(job.progress);
+  const words =
+    job.state === "queued"
+      ? `waiting${job.queue_position ? ` (${job.queue_position} in line)` : ""}`
+      : `${job.stage ?? "running"} ${pct} %`;
+  return (
+    <label class="bar-label" data-testid={`job-${job.id}`}>
+      {words}
+      <progress max={100} value={job.state === "queued" ? 0 : pct} aria-label={label} />
+    </label>
+  );
 }
 
 export function MappingPage({ id }: { id: string }) {
@@ -96,6 +114,53 @@ export function MappingPage({ id }: { id: string }) {
   const [depth, setDepth] = useState<File | null>(null);
   const [busy, setBusy] = useState(false);
   const [acceptJob, setAcceptJob] = useState<Job | null>(null);
+  // jobs being watched (a video's map job, the accept job), polled until they end
+  const [jobs, setJobs] = useState<Record<number, Job>>({});
+  const [pollTick, setPollTick] = useState(0);
+  const [modelsKey, setModelsKey] = useState(0);
+  const liveVideoJobs =
+    videos.state === "ok"
+      ? videos.data.filter((v) => (v.state === "queued" || v.state === "mapping") && v.job_id != null).map((v) => v.job_id as number)
+      : [];
+  const watched = [...liveVideoJobs, ...(acceptJob && !FINAL.has(acceptJob.state) ? [acceptJob.id] : [])];
+  useEffect(() => {
+    if (!watched.length) return;
+    let alive = true;
+    const timer = window.setTimeout(async () => {
+      const got = await Promise.all(
+        watched.map((j) =>
+          api
+            .GET("/api/jobs/{job_id}", { params: { path: { job_id: j } } })
+            .then((r) => r.data ?? null)
+            .catch(() => null),
+        ),
+      );
+      if (!alive) return;
+      const next: Record<number, Job> = {};
+      for (const g of got) if (g) next[g.id] = g;
+      setJobs((prev) => ({ ...prev, ...next }));
+      const acc = acceptJob ? next[acceptJob.id] : undefined;
+      if (acc) {
+        setAcceptJob(acc);
+        if (acc.state === "succeeded") {
+          setMsg({ error: false, text: `Job ${acc.id} wrote the labels and trained a model: see Model versions.` });
+        } else if (FINAL.has(acc.state)) {
+          setMsg({ error: true, text: `Job ${acc.id} ${acc.state}: ${acc.error ?? "no model was trained"}.` });
+        }
+        if (FINAL.has(acc.state)) {
+          reloadStore();
+          setModelsKey((k) => k + 1);
+        }
+      }
+      if (liveVideoJobs.length) reloadVideos(); // its state: queued, mapping, mapped or failed
+      if (liveVideoJobs.some((j) => next[j] && FINAL.has(next[j].state))) reloadDoc();
+      setPollTick((k) => k + 1);
+    }, POLL_MS);
+    return () => {
+      alive = false;
+      window.clearTimeout(timer);
+    };
+  }, [watched.join(","), pollTick]);
   // a drag of the selected piece: where it started (client px, SVG units per px) and how far (m)
   const drag = useRef<{ x: number; y: number; unitsPerPx: number; moved: boolean } | null>(null);
   const [offset, setOffset] = useState<[number, number]>([0, 0]);
@@ -106,6 +171,17 @@ export function MappingPage({ id }: { id: string }) {
   const s = store.data;
   const pieces = doc.state === "ok" ? doc.data.pieces : [];
   const sel = pieces.find((p) => p.id === selected) ?? null;
+  // a run is a mapping video: the owner knows it by the file they uploaded, not by its id
+  const videoName = (runId: string) =>
+    (videos.state === "ok" ? videos.data.find((v) => v.id === runId)?.original_name : undefined) ?? runId;
+  const pieceName = (p: Piece) => {
+    const run = p.mapping_video_id;
+    return p.id.startsWith(`${run}.`) ? `${videoName(run)} #${p.id.slice(run.length + 1)}` : p.id;
+  };
+  const nameOf = (pieceId: string) => {
+    const p = pieces.find((q) => q.id === pieceId);
+    return p ? pieceName(p) : pieceId;
+  };
 
   async function upload(e: Event) {
     e.preventDefault();
@@ -143,7 +219,7 @@ export function MappingPage({ id }: { id: string }) {
       const off = typeof pl.blocked_frac === "number" ? `${(100 * pl.blocked_frac).toFixed(0)} %` : "–";
       const res = typeof pl.residual_m === "number" ? `; residual to your points ${num(pl.residual_m)} m` : "";
       const scan = typeof pl.scan_m === "number" ? `, depth ${num(pl.scan_m)} m from the shelves` : "";
-      setMsg({ error: false, text: `Piece ${sel.id} ${what}: ${off} of its keyframes off free space${scan}${res}.${rechainedText(r.data)}` });
+      setMsg({ error: false, text: `Piece ${pieceName(sel)} ${what}: ${off} of its keyframes off free space${scan}${res}.${rechainedText(r.data, nameOf)}` });
       reloadDoc();
     }
   }
@@ -201,9 +277,9 @@ export function MappingPage({ id }: { id: string }) {
       const data = r.data as { placement?: { residual_m?: number }; candidate?: { misfit?: boolean }; message?: string };
       if (data.candidate?.misfit) {
         // the piece's own path does not fit the points: nothing was placed or chained
-        setMsg({ error: true, text: `Piece ${sel.id} not placed: ${data.message ?? "the points do not fit its path"}.` });
+        setMsg({ error: true, text: `Piece ${pieceName(sel)} not placed: ${data.message ?? "the points do not fit its path"}.` });
       } else {
-        setMsg({ error: false, text: `Piece ${sel.id} placed from your points; residual ${num(data.placement?.residual_m)} m.${rechainedText(r.data)}` });
+        setMsg({ error: false, text: `Piece ${pieceName(sel)} placed from your points; residual ${num(data.placement?.residual_m)} m.${rechainedText(r.data, nameOf)}` });
       }
       reloadDoc();
     }
@@ -256,7 +332,12 @@ export function MappingPage({ id }: { id: string }) {
               {videos.data.map((v) => (
                 <tr key={v.id}>
                   <td>{v.original_name}</td>
-                  <td><StatusBadge status={v.state} /></td>
+                  <td data-testid={`mapping-state-${v.id}`}>
+                    <StatusBadge status={v.state} />
+                    {v.job_id != null && jobs[v.job_id] && liveVideoJobs.includes(v.job_id) && (
+                      <JobBar job={jobs[v.job_id]} label={`mapping of ${v.original_name}`} />
+                    )}
+                  </td>
                   <td>{v.depth_frames}</td>
                   <td>{v.summary ? `${String(v.summary.placed)} of ${String(v.summary.pieces)}` : "–"}</td>
                   <td data-testid={`plan-fit-${v.id}`}>{typeof v.summary?.plan_fit === "number" ? `${(100 * v.summary.plan_fit).toFixed(0)} %` : "–"}</td>
@@ -287,7 +368,7 @@ export function MappingPage({ id }: { id: string }) {
                 stroke-width={p.id === selected ? 5 : 3}
                 stroke-dasharray={p.status === "placed" ? undefined : "6 4"}
               >
-                <title>{p.id}: {p.status}</title>
+                <title>{pieceName(p)}: {p.status}</title>
               </polyline>
             ) : null,
           )}
@@ -328,12 +409,12 @@ export function MappingPage({ id }: { id: string }) {
               {pieces.map((p) => {
                 const pl = (p.placement ?? p.candidate ?? {}) as Record<string, unknown>;
                 return (
-                  <tr key={p.id} aria-selected={p.id === selected}>
-                    <td>{p.id}</td>
+                  <tr key={p.id} aria-selected={p.id === selected} data-testid={`row-${p.id}`}>
+                    <td title={p.id}>{pieceName(p)}</td>
                     <td>{fmtNum(p.span_s[0], 1)}–{fmtNum(p.span_s[1], 1)} s</td>
                     <td>{p.keyframes}</td>
                     <td><StatusBadge status={p.status.replace(" ", "_")} /></td>
-                    <td data-testid={`method-${p.id}`}>{p.placement ? placedBy(p.placement as Record<string, unknown>) : "–"}</td>
+                    <td data-testid={`method-${p.id}`}>{p.placement ? placedBy(p.placement as Record<string, unknown>, nameOf) : "–"}</td>
                     <td data-testid={`blocked-${p.id}`}>{typeof pl.blocked_frac === "number" ? `${(100 * pl.blocked_frac).toFixed(0)} %` : "–"}</td>
                     <td>{num(pl.scan_m)}</td>
                     <td>{pl.margin === "inf" ? "unique" : num(pl.margin)}</td>
@@ -352,12 +433,12 @@ export function MappingPage({ id }: { id: string }) {
           </table>
         )}
       </Panel>
-      <ModelVersions storeId={id} admin={admin} onChange={reloadStore} />
+      <ModelVersions key={modelsKey} storeId={id} admin={admin} onChange={reloadStore} />
       {doc.state === "ok" && doc.data.unplaced_spans.length > 0 && (
         <Panel title="Stretches not placed (re-record these)">
           <ul data-testid="unplaced">
             {doc.data.unplaced_spans.map((sp, i) => (
-              <li key={i}>{sp.run_id}: {fmtNum(sp.start_s, 1)}–{fmtNum(sp.end_s, 1)} s, {sp.reason}</li>
+              <li key={i}>{videoName(sp.run_id)}: {fmtNum(sp.start_s, 1)}–{fmtNum(sp.end_s, 1)} s, {sp.reason}</li>
             ))}
           </ul>
         </Panel>
@@ -367,7 +448,12 @@ export function MappingPage({ id }: { id: string }) {
           <button type="button" onClick={accept} disabled={!pieces.some((p) => p.status === "placed")} data-testid="accept">
             Accept and train a model
           </button>{" "}
-          {acceptJob && <span class="muted">job {acceptJob.id}: {acceptJob.state}</span>}
+          {acceptJob && (
+            <span class="muted" data-testid="accept-job">
+              job {acceptJob.id}: {acceptJob.state}
+            </span>
+          )}
+          {acceptJob && !FINAL.has(acceptJob.state) && <JobBar job={acceptJob} label="labels and training" />}
         </p>
       )}
     </div>

@@ -1,0 +1,161 @@
+"""A store owner onboards a store with no model, all in the browser: uploads a mapping video and
+its depth frames, watches the `map` job's progress, sees the pieces over the plan, turns one,
+accepts, watches the labels and training job, and sees the new model version active.
+
+The store is a copy of the stack's tiny store under its own id, with no model. The video is the
+first 45 s of that store's mapping tour `train-00` (pose-free, as the generator writes it); the
+real worker maps it with SfM and trains on the labels (the accept's own settings)."""
+
+from __future__ import annotations
+
+import io
+import re
+import zipfile
+from collections.abc import Iterator
+from pathlib import Path
+
+import cv2
+import pytest
+from playwright.sync_api import Page, expect
+from sqlalchemy import delete
+
+from backend.db.session import session_scope
+from backend.jobs.models import Job
+from backend.mapping.models import MappingVideo
+from backend.modelversions.models import ModelVersion
+from backend.stores.models import Store
+from backend.stores.service import upsert_store
+from backend.stores.spec import StoreSpec
+from tests.browser.conftest import screenshot
+from tests.browser.stack import Stack
+
+pytestmark = [pytest.mark.browser, pytest.mark.slow]
+
+STORE = "onboard-check"
+SECONDS = 45
+
+
+def _cut(video: Path, depth: Path, out: Path, frames: int) -> tuple[Path, Path]:
+    """The first `frames` frames of a mapping video (mp4v, as a phone app might write it) and a
+    ZIP of their depth PNGs."""
+    cap = cv2.VideoCapture(str(video))
+    fps = cap.get(cv2.CAP_PROP_FPS)
+    w, h = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH)), int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
+    mp4 = out / "walk.mp4"
+    wr = cv2.VideoWriter(str(mp4), cv2.VideoWriter_fourcc(*"mp4v"), fps, (w, h))
+    for _ in range(frames):
+        ok, img = cap.read()
+        assert ok
+        wr.write(img)
+    wr.release()
+    cap.release()
+    buf = io.BytesIO()
+    with zipfile.ZipFile(buf, "w", zipfile.ZIP_STORED) as zf:
+        for i in range(frames):
+            zf.write(depth / f"{i:06d}.png", f"{i:06d}.png")
+    zp = out / "walk_depth.zip"
+    zp.write_bytes(buf.getvalue())
+    return mp4, zp
+
+
+@pytest.fixture
+def new_store(stack: Stack, store_dir: Path, tmp_path: Path) -> Iterator[tuple[Path, Path]]:
+    """A store with a plan and zones but no model, and a cut of a mapping video for it."""
+    spec = StoreSpec.load(store_dir / "store.json")
+    spec = spec.model_copy(update={"slug": STORE, "name": "Onboarding check"})
+    url = stack.settings.sqlalchemy_url
+    with session_scope(url) as db:
+        upsert_store(db, spec=spec, stores_root=stack.settings.stores_dir, source_dir=store_dir)
+    fps = 10
+    files = _cut(
+        store_dir / "mapping" / "train-00.mp4",
+        store_dir / "mapping" / "train-00_depth",
+        tmp_path,
+        SECONDS * fps,
+    )
+    yield files
+    with session_scope(url) as db:
+        for table in (Job, MappingVideo, ModelVersion):
+            db.execute(delete(table).where(table.store_id == STORE))
+        db.execute(delete(Store).where(Store.id == STORE))
+
+
+def test_owner_uploads_a_mapping_video_checks_the_pieces_and_gets_a_model(
+    page: Page, stack: Stack, new_store: tuple[Path, Path]
+) -> None:
+    video, depth = new_store
+    page.goto(f"/stores/{STORE}/mapping")
+    expect(page.get_by_test_id("no-active-model")).to_contain_text(
+        "uploads for this store are refused until one is trained and activated"
+    )
+    expect(page.get_by_text("No mapping video yet.")).to_be_visible()
+
+    # upload the video and its depth: the map job's progress shows in the video's row
+    page.get_by_test_id("mapping-video-file").set_input_files(str(video))
+    page.get_by_test_id("mapping-depth-file").set_input_files(str(depth))
+    page.get_by_role("button", name="Upload and map").click()
+    expect(
+        page.get_by_role("status").filter(
+            has_text=re.compile(r"walk\.mp4 uploaded; map job \d+ queued\.")
+        )
+    ).to_be_visible()
+    videos = page.get_by_test_id("mapping-videos")
+    expect(videos.get_by_role("progressbar", name="mapping of walk.mp4")).to_be_visible()
+    screenshot(page, "mapping-progress")
+    row = videos.locator("tr", has_text="walk.mp4")
+    expect(row.locator(".badge")).to_have_text("mapped", timeout=300_000)
+    expect(videos.get_by_role("progressbar")).to_have_count(0)
+    expect(row).to_contain_text(str(SECONDS * 10))  # every depth frame arrived
+
+    # the pieces are listed and drawn, without a reload
+    m = page.request.get(f"/api/stores/{STORE}/mapping").json()
+    placed = [p for p in m["pieces"] if p["status"] == "placed"]
+    assert placed, m["pieces"]
+    piece = placed[0]["id"]
+    expect(page.get_by_test_id(f"piece-{piece}")).to_be_visible()
+    expect(row).to_contain_text(f"{len(placed)} of {len(m['pieces'])}")
+    for p in placed:  # a piece chained from another names that one by the file too
+        if p["placement"].get("chained_from"):
+            expect(page.get_by_test_id(f"method-{p['id']}")).to_contain_text("(walk.mp4 #")
+    unplaced = [p for p in m["pieces"] if p["status"] != "placed"]
+    if unplaced:  # what the owner would re-record, with the video time
+        # named by the file the owner uploaded, not by the video's id
+        expect(page.get_by_test_id("unplaced").locator("li").first).to_have_text(
+            re.compile(r"^walk\.mp4: \d+\.\d–\d+\.\d s, ")
+        )
+
+    # the admin turns a piece a little; its score follows
+    piece_row = page.get_by_test_id(f"row-{piece}")
+    # named by the owner's file and its number in it
+    name = f"walk.mp4 #{piece.rsplit('.', 1)[1]}"
+    expect(piece_row.locator("td").first).to_have_text(name)
+    piece_row.get_by_role("button", name="Correct").click()
+    page.get_by_role("button", name="Turn 5° counter-clockwise").click()
+    expect(page.get_by_role("status").filter(has_text=f"Piece {name} turned +5°")).to_be_visible()
+    expect(page.get_by_test_id(f"method-{piece}")).to_have_text("your drag / turn")
+
+    # accept: labels, then a model trained and activated by the job; its progress shows
+    page.get_by_test_id("accept").click()
+    expect(
+        page.get_by_role("status").filter(has_text="writes the labels and trains a model")
+    ).to_be_visible()
+    expect(page.get_by_role("progressbar", name="labels and training")).to_be_visible()
+    expect(
+        page.get_by_role("status").filter(has_text="wrote the labels and trained a model")
+    ).to_be_visible(timeout=600_000)
+    expect(page.get_by_test_id("accept-job")).to_contain_text("succeeded")
+    table = page.get_by_test_id("model-versions")
+    expect(table.locator('tr[data-active="true"]')).to_have_count(1)
+    expect(page.get_by_test_id("no-active-model")).to_have_count(0)
+    expect(page.get_by_test_id("mapping-page")).to_contain_text(
+        "This store has an active localization model."
+    )
+    screenshot(page, "mapping-accepted")
+    store = page.request.get(f"/api/stores/{STORE}").json()
+    assert store["has_model"] is True
+    versions = page.request.get(f"/api/stores/{STORE}/models").json()
+    assert len(versions) == 1 and versions[0]["active"] is True, versions
+    # trained on the mapping's own labels, no pose file, and judged on its held-out blocks
+    assert versions[0]["labels_source"] == "sfm", versions
+    assert versions[0]["train_frames"] > 0 and versions[0]["held_out_zone_acc_pct"] is not None
+    expect(table.locator('tr[data-active="true"]')).to_contain_text(versions[0]["version"])
