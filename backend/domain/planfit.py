@@ -80,6 +80,12 @@ CHAIN_TURN_DEG_S = 90.0
 # a placed piece whose own fit costs more than this is no anchor for the pieces after it (they
 # chain from the last piece that fits well, across the longer gap, or search the whole floor)
 CHAIN_ANCHOR_MAX_COST = float("inf")
+# a chained pose (after the second look) that still costs more than this waits for the admin,
+# whatever its margin. Chosen by worker/sweeps/chain_trust.py on all 10 mapping videos of the
+# egocart layout (validation, 2026-12-21; docs/onboarding.md): misplaced pieces 6 -> 0 for 135
+# -> 159 clicks; 0.16 and 0.14 left 1, 0.10 also 0 with 177 clicks. The misplaced pieces' roots
+# there cost 0.13-0.19 where 299 of 305 right chained pieces cost <= 0.12
+CHAIN_MAX_COST = 0.12
 
 # two rules for chains re-made after a click, off: swept by worker/sweeps/chain_trust.py on the
 # seed-11 random layout's tours (validation, 2026-12-21; docs/onboarding.md). A chain stops once
@@ -117,6 +123,7 @@ class PlacementRules:
     points_max_residual_m: float = POINTS_MAX_RESIDUAL_M
     max_gap_sum_s: float = CHAIN_MAX_GAP_SUM_S
     search_conflict_m: float = RECHAIN_SEARCH_CONFLICT_M
+    chain_max_cost: float = CHAIN_MAX_COST
 
     def anchors(self, cost: float | None) -> bool:
         """Whether the later pieces of a run may be chained from a placed piece of this cost
@@ -465,6 +472,10 @@ def _anchored(
             if not accepted(wide, rules.min_margin):  # ... but not a clear one
                 wide.margin = min(wide.margin, 0.0)
             pl = wide
+    if pl.cost > rules.chain_max_cost:
+        # still a poor fit: the path or its anchor is likely wrong, and a look-alike spot that
+        # fits poorly too can pass the margin test
+        pl.margin = min(pl.margin, 0.0)
     return pl
 
 

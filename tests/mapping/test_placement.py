@@ -366,6 +366,20 @@ def test_the_bench_admin_who_starts_with_the_longest_piece_gets_the_one_before_i
     assert _placed_error(doc, pieces, truths, 0) < 0.3
 
 
+def _up_an_aisle(world, aisle: int, gap: int):  # type: ignore[no-untyped-def]
+    """A run from the entrance up an aisle of the demo store, SfM broken once 1.5 m into the
+    aisle for ``gap`` keyframes (0.4 s each): two pieces in turned frames, their true paths and
+    the depth the camera saw."""
+    from worker.sim.store import aisle_centre_x
+
+    spec, planner, _grids, rend = world
+    x = aisle_centre_x(aisle)
+    smp = drive(planner, spec.entrance, np.pi / 2, [[(1.45, 4.5), (x, 4.5), (x, 16.0)]])
+    inside = np.nonzero((np.abs(smp["x"] - x) < 0.1) & (smp["y"] > 5.5))[0]
+    cut = int(inside[np.argmax(smp["y"][inside] > 7.0)])
+    return run_pieces(smp, rend, [(0, cut), (cut + gap, len(smp["x"]))], [0.3, -1.0])
+
+
 def test_a_piece_chained_across_a_long_gap_is_judged_against_refined_look_alikes(world) -> None:  # type: ignore[no-untyped-def]
     """A run from the entrance up aisle 3, SfM broken for 4.4 s in the aisle: the next piece is
     searched about 6 m around where the cart was, with any heading, among look-alike aisles. Its
@@ -373,16 +387,9 @@ def test_a_piece_chained_across_a_long_gap_is_judged_against_refined_look_alikes
     crosswise layout a coarse margin of 0.041 let such a piece into the neighbouring aisle); a
     piece placed is placed right."""
     from worker.mapping.pipeline import place_run
-    from worker.sim.store import aisle_centre_x
 
-    spec, planner, grids, rend = world
-    x = aisle_centre_x(3)
-    smp = drive(planner, spec.entrance, np.pi / 2, [[(1.45, 4.5), (x, 4.5), (x, 16.0)]])
-    inside = np.nonzero((np.abs(smp["x"] - x) < 0.1) & (smp["y"] > 5.5))[0]
-    cut = int(inside[np.argmax(smp["y"][inside] > 7.0)])
-    pieces, truths, depth_of = run_pieces(
-        smp, rend, [(0, cut), (cut + 11, len(smp["x"]))], [0.3, -1.0]
-    )
+    spec, _planner, grids, _rend = world
+    pieces, truths, depth_of = _up_an_aisle(world, 3, 11)
 
     def second(fair_radius_m: float) -> tuple[bool, float, float]:
         rules = PlacementRules(fair_radius_m=fair_radius_m)
@@ -438,3 +445,34 @@ def test_points_that_do_not_fit_a_pieces_path_place_nothing_and_chain_nothing(wo
     d = set_points(doc, "run.0", [(int(fr[0]), *at[0]), (int(fr[-1]), *at[-1])], spec)
     assert d["status"] == "placed" and not misfit(d), d["candidate"]
     assert d["placement"]["residual_m"] < 0.01
+
+
+def test_a_chained_piece_that_still_fits_the_plan_poorly_waits_for_the_admin(world) -> None:  # type: ignore[no-untyped-def]
+    """SfM stretched the last two thirds of a piece up aisle 2 by 1.7 (scale creep), so no pose
+    fits its path well. Chained from the entrance piece, its best pose still passed the look-alike
+    test, with its median keyframe about a metre off. A chained pose that fits the plan worse than
+    ``CHAIN_MAX_COST`` now waits for the admin, whatever its margin, and the piece before it is
+    unchanged."""
+    from backend.domain.planfit import CHAIN_MAX_COST
+    from worker.mapping.pipeline import place_run
+
+    spec, _planner, grids, _rend = world
+    pieces, truths, depth_of = _up_an_aisle(world, 2, 2)
+    b = pieces[1]
+    k = len(b.xy) // 3
+    b.xy[k:] = b.xy[k] + (b.xy[k:] - b.xy[k]) * 1.7
+
+    def place(chain_max_cost: float) -> tuple[bool, bool, float, float]:
+        res = place_run(
+            spec, grids, pieces, depth_of, 10.0, CAM,
+            rules=PlacementRules(chain_max_cost=chain_max_cost),
+        )  # fmt: skip
+        pl, ok = res[1]
+        assert pl is not None and pl.method == "chain", pl
+        placed, _ = pl.apply(b.xy, b.uv)
+        return res[0][1], ok, pl.cost, float(np.median(np.linalg.norm(placed - truths[1], axis=1)))
+
+    first, ok, cost, err = place(float("inf"))  # the rule before
+    assert first and ok and cost > CHAIN_MAX_COST and err > 0.7, (ok, cost, err)
+    first, ok, cost, _err = place(CHAIN_MAX_COST)  # the product's rule
+    assert first and not ok, cost

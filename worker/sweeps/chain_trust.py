@@ -33,10 +33,20 @@ search radius, fit and true error, ``lineage_rows``):
 * ``search_conflict_m``: a chain re-made after a click stops at a piece the whole-floor search
   placed more than this far from the chained pose (no change).
 
-Use it on validation stores only: the egocart layout's two tours, and since the second round
-the seed-11 random layout's. The held-out figures in docs/onboarding.md are the crosswise
-layout's tours and a random layout's (seed 11) for the first round, and a random layout's (seed
-12) for the second, placed once with the rule before and the chosen one.
+Third round (2026-12-21, session 3): all 10 mapping videos of the egocart layout (seed 7, `make
+demo`'s store: 4 tours and 6 shopper-like trips, 367 pieces) left 6 pieces 1.2-3.8 m off, in three
+chains. The first piece of each was chained at a cost of 0.13-0.19 after the second look (its
+margin 0.05-0.17 passed), where 299 of the 305 right chained pieces cost 0.12 or less. The rule
+swept:
+
+* ``chain_max_cost``: a chained pose that still costs more than this after the second look waits
+  for the admin, whatever its margin (0.12 was chosen: 0 misplaced, 159 clicks instead of 135).
+
+Use it on validation stores only: the egocart layout's two tours, since the second round the
+seed-11 random layout's, since the third the egocart layout's 10 videos and the seed-12 layout's
+tours. The held-out figures in docs/onboarding.md are the crosswise layout's tours and a random
+layout's (seed 11) for the first round, a random layout's (seed 12) for the second and seed 13's
+for the third, placed once with the rule before and the chosen one.
 """
 
 from __future__ import annotations
