@@ -130,8 +130,13 @@ def test_owner_uploads_a_mapping_video_checks_the_pieces_and_gets_a_model(
     name = f"walk.mp4 #{piece.rsplit('.', 1)[1]}"
     expect(piece_row.locator("td").first).to_have_text(name)
     piece_row.get_by_role("button", name="Correct").click()
+    expect(page.get_by_test_id("piece-tools")).to_contain_text(f"Correcting {name}:")
     page.get_by_role("button", name="Turn 5° counter-clockwise").click()
-    expect(page.get_by_role("status").filter(has_text=f"Piece {name} turned +5°")).to_be_visible()
+    # the turn rescores the piece and chains the run's later pieces from it again: seconds on a
+    # loaded machine (CI beside a mapping bench, load 6-8, once took more than 5 s)
+    expect(page.get_by_role("status").filter(has_text=f"Piece {name} turned +5°")).to_be_visible(
+        timeout=60_000
+    )
     expect(page.get_by_test_id(f"method-{piece}")).to_have_text("your drag / turn")
 
     # accept: labels, then a model trained and activated by the job; its progress shows

@@ -379,10 +379,10 @@ export function MappingPage({ id }: { id: string }) {
         {sel && admin && (
           <div data-testid="piece-tools">
             <p class="muted small">
-              Correcting {sel.id}: drag it on the plan, turn or mirror it about its middle, or click where its first keyframe
+              Correcting {pieceName(sel)}: drag it on the plan, turn or mirror it about its middle, or click where its first keyframe
               ({fmtNum(sel.span_s[0], 1)} s) was, then its last ({fmtNum(sel.span_s[1], 1)} s).
             </p>
-            <p class="row" role="toolbar" aria-label={`Turn or mirror ${sel.id}`}>
+            <p class="row" role="toolbar" aria-label={`Turn or mirror ${pieceName(sel)}`}>
               {([-90, -5, 5, 90] as const).map((deg) => (
                 <button
                   key={deg}
