@@ -84,7 +84,7 @@ CHAIN_ANCHOR_MAX_COST = float("inf")
 # whatever its margin. Chosen by worker/sweeps/chain_trust.py on all 10 mapping videos of the
 # egocart layout (validation, 2026-12-21; docs/onboarding.md): misplaced pieces 6 -> 0 for 135
 # -> 159 clicks; 0.16 and 0.14 left 1, 0.10 also 0 with 177 clicks. The misplaced pieces' roots
-# there cost 0.13-0.19 where 299 of 305 right chained pieces cost <= 0.12
+# there cost 0.13-0.19 where 292 of the 299 right chained ones cost <= 0.12
 CHAIN_MAX_COST = 0.12
 
 # two rules for chains re-made after a click, off: swept by worker/sweeps/chain_trust.py on the

@@ -36,7 +36,7 @@ search radius, fit and true error, ``lineage_rows``):
 Third round (2026-12-21, session 3): all 10 mapping videos of the egocart layout (seed 7, `make
 demo`'s store: 4 tours and 6 shopper-like trips, 367 pieces) left 6 pieces 1.2-3.8 m off, in three
 chains. The first piece of each was chained at a cost of 0.13-0.19 after the second look (its
-margin 0.05-0.17 passed), where 299 of the 305 right chained pieces cost 0.12 or less. The rule
+margin 0.05-0.17 passed), where 292 of the 299 right chained pieces cost 0.12 or less. The rule
 swept:
 
 * ``chain_max_cost``: a chained pose that still costs more than this after the second look waits
