@@ -8,7 +8,6 @@ real worker maps it with SfM and trains on the labels (the accept's own settings
 
 from __future__ import annotations
 
-import io
 import re
 import zipfile
 from collections.abc import Iterator
@@ -33,6 +32,7 @@ pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 STORE = "onboard-check"
 SECONDS = 45
+FRAMES = SECONDS * 10  # mapping videos are 10 fps
 
 
 def _cut(video: Path, depth: Path, out: Path, frames: int) -> tuple[Path, Path]:
@@ -49,12 +49,10 @@ def _cut(video: Path, depth: Path, out: Path, frames: int) -> tuple[Path, Path]:
         wr.write(img)
     wr.release()
     cap.release()
-    buf = io.BytesIO()
-    with zipfile.ZipFile(buf, "w", zipfile.ZIP_STORED) as zf:
+    zp = out / "walk_depth.zip"
+    with zipfile.ZipFile(zp, "w", zipfile.ZIP_STORED) as zf:
         for i in range(frames):
             zf.write(depth / f"{i:06d}.png", f"{i:06d}.png")
-    zp = out / "walk_depth.zip"
-    zp.write_bytes(buf.getvalue())
     return mp4, zp
 
 
@@ -66,12 +64,11 @@ def new_store(stack: Stack, store_dir: Path, tmp_path: Path) -> Iterator[tuple[P
     url = stack.settings.sqlalchemy_url
     with session_scope(url) as db:
         upsert_store(db, spec=spec, stores_root=stack.settings.stores_dir, source_dir=store_dir)
-    fps = 10
     files = _cut(
         store_dir / "mapping" / "train-00.mp4",
         store_dir / "mapping" / "train-00_depth",
         tmp_path,
-        SECONDS * fps,
+        FRAMES,
     )
     yield files
     with session_scope(url) as db:
@@ -105,7 +102,7 @@ def test_owner_uploads_a_mapping_video_checks_the_pieces_and_gets_a_model(
     row = videos.locator("tr", has_text="walk.mp4")
     expect(row.locator(".badge")).to_have_text("mapped", timeout=300_000)
     expect(videos.get_by_role("progressbar")).to_have_count(0)
-    expect(row).to_contain_text(str(SECONDS * 10))  # every depth frame arrived
+    expect(row).to_contain_text(str(FRAMES))  # every depth frame arrived
 
     # the pieces are listed and drawn, without a reload
     m = page.request.get(f"/api/stores/{STORE}/mapping").json()
