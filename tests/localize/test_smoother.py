@@ -89,6 +89,42 @@ def test_probability_never_tunnels_through_a_shelf(store) -> None:
         assert (beyond > 1e-6) == crosses, (no_tunnel, beyond)
 
 
+def test_the_hop_option_lets_a_belief_an_aisle_off_reach_the_aisle_behind_the_shelf(store) -> None:
+    """With hop_rate_per_s (off in the product: it made look-alike aisles worse on validation
+    sessions, docs/demo-store-layouts.md) some mass crosses the shelf within a second, and the
+    backward pass uses the exact adjoint of the forward step."""
+    import torch
+
+    grid = rasterize(store, 0.5)
+    sm = SequenceSmoother(grid, SmootherParams(hop_rate_per_s=0.05, hop_sigma_m=2.5), dt=1 / 3)
+    a = torch.zeros(sm.p.n_heading, *grid.free.shape)
+    iy, ix = grid.cell_of(np.array([[10.0, 6.0]]))
+    a[:, iy[0], ix[0]] = 1.0
+    n = 3
+    obs = Observations(
+        reg_xy=np.zeros((n, 2)),
+        reg_uv=np.tile([1.0, 0.0], (n, 1)),
+        zone_prob=np.full((n, 4), 0.25),
+        cand_xy=np.zeros((n, 1, 2)),
+        cand_uv=np.tile([1.0, 0.0], (n, 1, 1)),
+        cand_sim=np.full((n, 1), 0.9),
+    )
+    plain = SequenceSmoother(grid, SmootherParams(), dt=1 / 3)
+    behind = {}
+    for name, smoother in (("hop", sm), ("plain", plain)):
+        b = a.clone()
+        for t in range(1, n):
+            b = smoother._step(b, obs, t)
+        behind[name] = _mass_at(smoother, b, (8.0, 11.0))  # the aisle behind the shelf y 7-8
+    assert behind["hop"] > 1e-4 and behind["plain"] == 0.0, behind
+    rng = torch.Generator().manual_seed(0)
+    x = torch.rand(a.shape, generator=rng) * sm.free
+    y = torch.rand(a.shape, generator=rng) * sm.free
+    left = float((sm._step(x, obs, 1) * y).sum())
+    right = float((x * sm._step_adjoint(y, obs, 1)).sum())
+    assert abs(left - right) <= 1e-5 * abs(left)
+
+
 def test_a_cart_standing_still_adds_little_evidence(store, track) -> None:
     """Sixty identical frames of a wrong place must not outvote the path that led there."""
     xy, uv = track

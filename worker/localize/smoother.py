@@ -95,6 +95,12 @@ class SmootherParams:
     ret_trust: bool = False
     ret_trust_lo: float = 0.0
     ret_trust_hi: float = 0.0
+    # A belief an aisle off (off): each second this share of the moved mass hops to nearby free
+    # cells, a Gaussian of hop_sigma_m that ignores shelves, so a track that followed the aisle
+    # next door can come back once the evidence points at the true one (the cut of tiny mass
+    # leaves nothing there otherwise). Local, unlike a relocation anywhere on the floor.
+    hop_rate_per_s: float = 0.0
+    hop_sigma_m: float = 2.5
 
     def to_dict(self) -> dict[str, float]:
         return asdict(self)
@@ -164,6 +170,11 @@ class SequenceSmoother:
             for i in range(h):
                 self.turn_matrix[i, (i - j) % h] += w
         self.kernel_adj = torch.flip(self.kernel, dims=(-2, -1)).contiguous()
+        self.hop = min(1.0, max(0.0, params.hop_rate_per_s * self.dt))
+        hr = max(1, math.ceil(2.5 * params.hop_sigma_m / grid.res))
+        ho = torch.arange(-hr, hr + 1, dtype=torch.float32) * grid.res
+        hk = torch.exp(-(ho**2) / (2 * max(params.hop_sigma_m, 1e-3) ** 2))
+        self.hop_kernel = (hk / hk.sum()).reshape(1, 1, -1)  # 1D, symmetric: its own adjoint
 
     def _motion_kernel(self) -> torch.Tensor:
         p, res = self.p, self.grid.res
@@ -211,6 +222,25 @@ class SequenceSmoother:
         for _ in range(self.substeps):
             a = F.conv2d(a[None], self.kernel, padding=self.pad, groups=a.shape[0])[0] * self.free
         return a
+
+    def _blur(self, a: torch.Tensor) -> torch.Tensor:
+        """Separable Gaussian blur of every heading plane (zero outside the grid)."""
+        h, ny, nx = a.shape
+        k = self.hop_kernel
+        r = k.shape[-1] // 2
+        x = F.conv1d(a.reshape(h * ny, 1, nx), k, padding=r).reshape(h, ny, nx)
+        x = x.transpose(1, 2).reshape(h * nx, 1, ny)
+        return F.conv1d(x, k, padding=r).reshape(h, nx, ny).transpose(1, 2)
+
+    def _hop(self, a: torch.Tensor) -> torch.Tensor:
+        if self.hop <= 0.0:
+            return a
+        return (1.0 - self.hop) * a + self.hop * self._blur(a) * self.free
+
+    def _hop_adjoint(self, b: torch.Tensor) -> torch.Tensor:
+        if self.hop <= 0.0:
+            return b
+        return (1.0 - self.hop) * b + self.hop * self._blur(b * self.free)
 
     def _move_adjoint(self, b: torch.Tensor) -> torch.Tensor:
         for _ in range(self.substeps):
@@ -268,12 +298,12 @@ class SequenceSmoother:
         """Motion from frame t-1 to t. A repeated view also says the cart stood still: without
         that, tempered evidence would let the motion model spread a long stop over the store."""
         f = self.repeat_fraction(obs, t)
-        moved = self._move(self._turn(a))
+        moved = self._hop(self._move(self._turn(a)))
         return moved if f <= 0.0 else (1.0 - f) * moved + f * a
 
     def _step_adjoint(self, b: torch.Tensor, obs: Observations, t: int) -> torch.Tensor:
         f = self.repeat_fraction(obs, t)
-        moved = self._turn(self._move_adjoint(b))
+        moved = self._turn(self._move_adjoint(self._hop_adjoint(b)))
         return moved if f <= 0.0 else (1.0 - f) * moved + f * b
 
     def run(self, obs: Observations) -> SmoothedTrack:

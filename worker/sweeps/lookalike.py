@@ -10,13 +10,20 @@ observations and the smoother.
 
 `errors` lists each session's stretches more than 1.5 m off, with what each piece of evidence
 said there (PoseNet, the best retrieval candidate, the zone classifier). `sweep` prints dwell
-error (mean and worst), zone accuracy and position error per variant.
+error (mean and worst), zone accuracy and position error per variant (a name of VARIANTS, or
+``set KEY=VALUE,...`` for any SmootherParams fields). `trace` follows one stretch frame by
+frame (emission at the truth against at the track, forward mass near the truth); `twins` says
+whether the index holds the view at all:
+
+    python -m worker.sweeps.lookalike trace --model M --val VAL --session gt-0-102 --start 66 --end 98
+    python -m worker.sweeps.lookalike twins --model M --val VAL --session gt-0-102 --start 70.4 --end 96
 """
 
 from __future__ import annotations
 
 import dataclasses
 import hashlib
+import math
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -134,6 +141,40 @@ for _z in (0.25, 1.0):
     VARIANTS[f"zone_power {_z}"] = _params(zone_power=_z)
 for _f in (1e-4, 1e-2):
     VARIANTS[f"floor {_f}"] = _params(floor=_f)
+# a belief an aisle off may hop back (SmootherParams.hop_rate_per_s, hop_sigma_m)
+for _r in (1e-4, 1e-3, 1e-2, 0.03, 0.1):
+    for _s in (2.5, 4.0):
+        VARIANTS[f"hop {_r:g}/s {_s:g} m"] = _params(hop_rate_per_s=_r, hop_sigma_m=_s)
+
+
+def _variant(name: str) -> Callable[[Any], None]:
+    """A named variant, or ``set KEY=VALUE,...`` for any SmootherParams fields."""
+    if name in VARIANTS:
+        return VARIANTS[name]
+    if name.startswith("set "):
+        kw: dict[str, Any] = {}
+        for item in name[4:].split(","):
+            k, _, v = item.strip().partition("=")
+            kw[k] = v.lower() == "true" if v.lower() in ("true", "false") else float(v)
+        return _params(**kw)
+    raise click.BadParameter(f"unknown variant {name!r}: one of {', '.join(VARIANTS)} or set K=V")
+
+
+def _stretch(f: Callable[..., Any]) -> Callable[..., Any]:
+    """The options of a command that looks at one stretch of one validation session."""
+    for opt in reversed(
+        (
+            click.option(
+                "--model", "model_dir", type=click.Path(path_type=Path, exists=True), required=True
+            ),
+            click.option("--val", type=click.Path(path_type=Path, exists=True), required=True),
+            click.option("--session", "only", required=True),
+            click.option("--start", type=float, required=True, help="Seconds into the session."),
+            click.option("--end", type=float, required=True),
+        )
+    ):
+        f = opt(f)
+    return f
 
 
 def _model(model_dir: Path) -> Any:
@@ -156,7 +197,7 @@ def cli() -> None:
 def errors(model_dir: Path, val: Path, only: str | None, name: str, sample_fps: float) -> None:
     """Each session's stretches more than OFF_M off, and what the evidence said there."""
     loc = _model(model_dir)
-    VARIANTS[name](loc)
+    _variant(name)(loc)
     for s in _load_sessions(loc, model_dir, val, sample_fps):
         if only and s.name != only:
             continue
@@ -197,6 +238,100 @@ def errors(model_dir: Path, val: Path, only: str | None, name: str, sample_fps: 
 
 
 @cli.command()
+@_stretch
+@click.option("--variant", "name", default="today", show_default=True)
+@click.option("--sample-fps", default=3.0, show_default=True)
+def trace(
+    model_dir: Path,
+    val: Path,
+    only: str,
+    start: float,
+    end: float,
+    name: str,
+    sample_fps: float,
+) -> None:
+    """Frame by frame over [start, end] s of one session: the emission at the truth's cell and
+    at the track's (their log ratio), and how much of the forward filter's and the smoothed
+    belief's mass lies within 1 m of the truth. Shows whether the evidence or the belief keeps a
+    track in the aisle next door."""
+    import torch
+
+    loc = _model(model_dir)
+    _variant(name)(loc)
+    s = next(x for x in _load_sessions(loc, model_dir, val, sample_fps) if x.name == only)
+    r = score(loc, s)
+    tr, obs = r["track"], r["obs"]
+    sm = loc.smoother(s.dt)
+    gx, gy = sm.gx.numpy(), sm.gy.numpy()
+    iy_t, ix_t = loc.grid.cell_of(s.gt_xy)
+    iy_k, ix_k = loc.grid.cell_of(tr.xy)
+    near = [((gx - x) ** 2 + (gy - y) ** 2) <= 1.0 for x, y in s.gt_xy]
+    with torch.inference_mode():
+        a = sm._start_prior()
+        fwd = np.zeros(len(s.t))
+        for t in range(len(s.t)):
+            if t:
+                a = sm._step(a, obs, t)
+            a = a * sm._emission(obs, t)
+            a = a / a.sum()
+            a = torch.where(a < 1e-25, 0.0, a)
+            fwd[t] = float(a.sum(0).numpy()[near[t]].sum())
+            if not start <= s.t[t] <= end:
+                continue
+            em = sm._emission(obs, t).amax(0).numpy()
+            e_t, e_k = em[iy_t[t], ix_t[t]], em[iy_k[t], ix_k[t]]
+            err = float(np.linalg.norm(tr.xy[t] - s.gt_xy[t]))
+            post = tr.zone_posterior[t, s.gt_zone[t]] if tr.zone_posterior is not None else 0.0
+            click.echo(
+                f"t {s.t[t]:6.1f} off {err:4.1f} m  log e(truth)/e(track) "
+                f"{math.log(max(e_t, 1e-30) / max(e_k, 1e-30)):6.2f}  forward mass near truth "
+                f"{fwd[t]:.2e}  posterior of the true zone {post:.2f}  zone p(truth) "
+                f"{obs.zone_prob[t, s.gt_zone[t]]:.2f}  best sim {obs.cand_sim[t, 0]:.3f}"
+                f"  repeat weight {sm.evidence_weight(obs, t):.2f}"
+            )
+
+
+@cli.command()
+@_stretch
+@click.option("--every", type=float, default=1.33, show_default=True, help="Seconds between rows.")
+@click.option("--sample-fps", default=3.0, show_default=True)
+def twins(
+    model_dir: Path,
+    val: Path,
+    only: str,
+    start: float,
+    end: float,
+    every: float,
+    sample_fps: float,
+) -> None:
+    """Does the index hold the view? Per frame of [start, end] s: the top candidate's similarity
+    and distance from the truth, and the index rows within 1 m and 30 deg of the true pose (the
+    view's twins): how many, the best one's similarity and its rank among all rows."""
+    import pyarrow.parquet as pq
+
+    from worker.localize.backbone import retrieval_embedding
+
+    loc = _model(model_dir)
+    s = next(x for x in _load_sessions(loc, model_dir, val, sample_fps) if x.name == only)
+    gt = pq.read_table(val / "sessions" / only / "trajectory.parquet").to_pandas()
+    ix = loc.art.index
+    q = retrieval_embedding(s.feats)
+    for tt in np.arange(start, end, every):
+        i = int(np.argmin(np.abs(s.t - tt)))
+        g = gt.iloc[int(np.argmin(np.abs(gt["t"].to_numpy() - s.t[i])))]
+        sim = ix.similarity(q[i : i + 1])[0]
+        d = np.linalg.norm(ix.xy - [g["x"], g["y"]], axis=1)
+        twin = (d < 1.0) & (ix.uv @ np.array([g["u"], g["v"]]) > math.cos(math.radians(30)))
+        top = int(np.argmax(sim))
+        best = float(sim[twin].max()) if twin.any() else float("nan")
+        rank = int((sim > best).sum()) if twin.any() else -1
+        click.echo(
+            f"t {s.t[i]:6.1f}: top {sim[top]:.3f} at {d[top]:.1f} m from the truth; twins"
+            f" {int(twin.sum()):3d}, best {best:.3f}, rank {rank}"
+        )
+
+
+@cli.command()
 @click.option("--model", "model_dir", type=click.Path(path_type=Path, exists=True), required=True)
 @click.option("--val", type=click.Path(path_type=Path, exists=True), required=True)
 @click.option("--variant", "names", multiple=True, help="Default: all of VARIANTS.")
@@ -210,7 +345,7 @@ def sweep(model_dir: Path, val: Path, names: tuple[str, ...], sample_fps: float)
     for name in names or tuple(VARIANTS):
         loc.art.config["smoother"] = dict(base)
         loc._smoothers.clear()
-        VARIANTS[name](loc)
+        _variant(name)(loc)
         rows = [score(loc, s) for s in sessions]
         dw = [r["dwell"] for r in rows]
         click.echo(
@@ -264,7 +399,7 @@ def blocks(data: Path, model_dir: Path, names: tuple[str, ...], cache_dir: Path)
     for name in names or tuple(VARIANTS):
         loc.art.config["smoother"] = dict(base)
         loc._smoothers.clear()
-        VARIANTS[name](loc)
+        _variant(name)(loc)
         errs, hits = [], []
         for b in np.unique(block):
             rows = va[block == b]
