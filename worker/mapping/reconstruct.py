@@ -76,6 +76,8 @@ class SfmSettings:
     ba_global_iterations: int = 10
     ba_global_refinements: int = 1
     ba_local_iterations: int = -1
+    upright: bool = False
+    watermark: bool = True
 
 
 SFM = SfmSettings()
@@ -142,6 +144,7 @@ def reconstruct(
     eo.num_threads = threads
     eo.sift.max_num_features = settings.max_features
     eo.sift.first_octave = settings.first_octave
+    eo.sift.upright = settings.upright
     pycolmap.extract_features(
         db,
         imdir,
@@ -159,11 +162,13 @@ def reconstruct(
     po.num_threads = threads
     mo = pycolmap.FeatureMatchingOptions()
     mo.num_threads = threads
+    vo = pycolmap.TwoViewGeometryOptions()
+    vo.detect_watermark = settings.watermark
     pycolmap.match_sequential(
         db,
         matching_options=mo,
         pairing_options=po,
-        verification_options=pycolmap.TwoViewGeometryOptions(),
+        verification_options=vo,
         device=pycolmap.Device.cpu,
     )
     t2 = time.perf_counter()
