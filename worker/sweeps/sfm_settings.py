@@ -24,6 +24,12 @@ the product took ``ba_ref1``; ``--colmap`` now adds COLMAP's own settings as the
     egocart bench sfm --data S --run train-00 --seconds 120 \\
         --try ba:ba_global_ratio=1.3,ba_global_iterations=10 \\
         --try ba_ref1:ba_global_ratio=1.3,ba_global_iterations=10,ba_global_refinements=1
+
+Step 3 (2026-12-21), upright SIFT and COLMAP's watermark check, neither kept:
+
+    egocart bench sfm --data S --run train-00 --seconds 120 --try upright:upright=true \
+        --try nowm:watermark=false --try both:upright=true,watermark=false
+    egocart bench sfm --data S --run train-00 --seconds 120 --try upright:upright=true --rounds 2
 """
 
 from __future__ import annotations
