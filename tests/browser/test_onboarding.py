@@ -1,6 +1,6 @@
 """A store owner onboards a store with no model, all in the browser: uploads a mapping video and
 its depth frames, watches the `map` job's progress, sees the pieces over the plan, turns one,
-accepts, watches the labels and training job, and sees the new model version active.
+places a waiting one with two points on the plan, accepts, watches the labels and training job, and sees the new model version active.
 
 The store is a copy of the stack's tiny store under its own id, with no model. The video is the
 first 45 s of that store's mapping tour `train-00` (pose-free, as the generator writes it); the
@@ -27,12 +27,14 @@ from backend.stores.service import upsert_store
 from backend.stores.spec import StoreSpec
 from tests.browser.conftest import screenshot
 from tests.browser.stack import Stack
+from worker.sim.truth import mapping_truth
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 STORE = "onboard-check"
 SECONDS = 45
 FRAMES = SECONDS * 10  # mapping videos are 10 fps
+PX_PER_M = 20  # the plan's SVG units per metre (frontend/src/components/FloorPlan.tsx)
 
 
 def _cut(video: Path, depth: Path, out: Path, frames: int) -> tuple[Path, Path]:
@@ -77,8 +79,27 @@ def new_store(stack: Stack, store_dir: Path, tmp_path: Path) -> Iterator[tuple[P
         db.execute(delete(Store).where(Store.id == STORE))
 
 
+def spec_height(store_dir: Path) -> float:
+    return float(StoreSpec.load(store_dir / "store.json").height_m)
+
+
+def _click_plan(page: Page, x: float, y: float, height_m: float) -> None:
+    """Click the mapping plan at store metres (x, y), as the admin would."""
+    sx, sy = page.get_by_test_id("mapping-plan").evaluate(
+        """(svg, [ux, uy]) => {
+            const p = svg.createSVGPoint();
+            p.x = ux;
+            p.y = uy;
+            const q = p.matrixTransform(svg.getScreenCTM());
+            return [q.x, q.y];
+        }""",
+        [x * PX_PER_M, (height_m - y) * PX_PER_M],
+    )
+    page.mouse.click(sx, sy)
+
+
 def test_owner_uploads_a_mapping_video_checks_the_pieces_and_gets_a_model(
-    page: Page, stack: Stack, new_store: tuple[Path, Path]
+    page: Page, stack: Stack, store_dir: Path, new_store: tuple[Path, Path]
 ) -> None:
     video, depth = new_store
     page.goto(f"/stores/{STORE}/mapping")
@@ -135,6 +156,31 @@ def test_owner_uploads_a_mapping_video_checks_the_pieces_and_gets_a_model(
         timeout=60_000
     )
     expect(page.get_by_test_id(f"method-{piece}")).to_have_text("your drag / turn")
+
+    # the admin places the longest waiting piece with two points: where its first and last
+    # keyframes were. How much of a 45 s clip the search places differs between machines (on
+    # one, only the piece turned above: 15 labelled frames, fewer than training needs, and the
+    # accept job failed); the admin's points make the labels enough wherever it runs.
+    waiting = sorted(
+        (
+            p
+            for p in page.request.get(f"/api/stores/{STORE}/mapping").json()["pieces"]
+            if p["status"] != "placed"
+        ),
+        key=lambda p: -len(p["frames"]),
+    )
+    if waiting:
+        w = waiting[0]
+        wname = f"walk.mp4 #{w['id'].rsplit('.', 1)[1]}"
+        page.get_by_test_id(f"row-{w['id']}").get_by_role("button", name="Correct").click()
+        expect(page.get_by_test_id("piece-tools")).to_contain_text(f"Correcting {wname}:")
+        truth = mapping_truth(store_dir)["train-00"]
+        for f in (w["frames"][0], w["frames"][-1]):
+            _click_plan(page, float(truth["x"][f]), float(truth["y"][f]), spec_height(store_dir))
+        expect(
+            page.get_by_role("status").filter(has_text=f"Piece {wname} placed from your points")
+        ).to_be_visible(timeout=60_000)
+        expect(page.get_by_test_id(f"method-{w['id']}")).to_have_text("your points")
 
     # accept: labels, then a model trained and activated by the job; its progress shows
     page.get_by_test_id("accept").click()
