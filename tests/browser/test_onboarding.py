@@ -157,10 +157,10 @@ def test_owner_uploads_a_mapping_video_checks_the_pieces_and_gets_a_model(
     )
     expect(page.get_by_test_id(f"method-{piece}")).to_have_text("your drag / turn")
 
-    # the admin places the longest waiting piece with two points: where its first and last
-    # keyframes were. How much of a 45 s clip the search places differs between machines (on
-    # one, only the piece turned above: 15 labelled frames, fewer than training needs, and the
-    # accept job failed); the admin's points make the labels enough wherever it runs.
+    # the admin places the longest waiting piece (or the next, if its path cannot fit) with two
+    # points: where its first and last keyframes were. How much of a 45 s clip the search places
+    # differs between machines (on one, only the piece turned above: 15 labelled frames, fewer
+    # than training needs, and the accept job failed); the points make the labels enough.
     waiting = sorted(
         (
             p
@@ -169,18 +169,24 @@ def test_owner_uploads_a_mapping_video_checks_the_pieces_and_gets_a_model(
         ),
         key=lambda p: -len(p["frames"]),
     )
-    if waiting:
-        w = waiting[0]
+    truth = mapping_truth(store_dir)["train-00"]
+    placed_by_points = None
+    for w in waiting[:3]:  # a piece whose own path cannot fit two points is refused in words
         wname = f"walk.mp4 #{w['id'].rsplit('.', 1)[1]}"
         page.get_by_test_id(f"row-{w['id']}").get_by_role("button", name="Correct").click()
         expect(page.get_by_test_id("piece-tools")).to_contain_text(f"Correcting {wname}:")
-        truth = mapping_truth(store_dir)["train-00"]
         for f in (w["frames"][0], w["frames"][-1]):
             _click_plan(page, float(truth["x"][f]), float(truth["y"][f]), spec_height(store_dir))
-        expect(
-            page.get_by_role("status").filter(has_text=f"Piece {wname} placed from your points")
-        ).to_be_visible(timeout=60_000)
-        expect(page.get_by_test_id(f"method-{w['id']}")).to_have_text("your points")
+        answer = page.get_by_role("status").filter(
+            has_text=re.compile(rf"Piece {re.escape(wname)} (placed from your points|not placed)")
+        )
+        expect(answer).to_be_visible(timeout=60_000)
+        if "placed from your points" in answer.inner_text():
+            placed_by_points = w["id"]
+            break
+    if waiting:
+        assert placed_by_points, "none of the three longest waiting pieces fits its true points"
+        expect(page.get_by_test_id(f"method-{placed_by_points}")).to_have_text("your points")
 
     # accept: labels, then a model trained and activated by the job; its progress shows
     page.get_by_test_id("accept").click()
