@@ -170,13 +170,14 @@ def test_owner_uploads_a_mapping_video_checks_the_pieces_and_gets_a_model(
         key=lambda p: -len(p["frames"]),
     )
     truth = mapping_truth(store_dir)["train-00"]
+    height_m = spec_height(store_dir)
     placed_by_points = None
     for w in waiting[:3]:  # a piece whose own path cannot fit two points is refused in words
         wname = f"walk.mp4 #{w['id'].rsplit('.', 1)[1]}"
         page.get_by_test_id(f"row-{w['id']}").get_by_role("button", name="Correct").click()
         expect(page.get_by_test_id("piece-tools")).to_contain_text(f"Correcting {wname}:")
         for f in (w["frames"][0], w["frames"][-1]):
-            _click_plan(page, float(truth["x"][f]), float(truth["y"][f]), spec_height(store_dir))
+            _click_plan(page, float(truth["x"][f]), float(truth["y"][f]), height_m)
         answer = page.get_by_role("status").filter(
             has_text=re.compile(rf"Piece {re.escape(wname)} (placed from your points|not placed)")
         )

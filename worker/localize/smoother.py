@@ -98,7 +98,8 @@ class SmootherParams:
     # A belief an aisle off (off): each second this share of the moved mass hops to nearby free
     # cells, a Gaussian of hop_sigma_m that ignores shelves, so a track that followed the aisle
     # next door can come back once the evidence points at the true one (the cut of tiny mass
-    # leaves nothing there otherwise). Local, unlike a relocation anywhere on the floor.
+    # leaves nothing there otherwise). Local, unlike a relocation anywhere on the floor. Off: it
+    # made look-alike aisles worse at every rate tried (docs/demo-store-layouts.md).
     hop_rate_per_s: float = 0.0
     hop_sigma_m: float = 2.5
 

@@ -272,13 +272,14 @@ def trace(
         for t in range(len(s.t)):
             if t:
                 a = sm._step(a, obs, t)
-            a = a * sm._emission(obs, t)
+            em_t = sm._emission(obs, t)
+            a = a * em_t
             a = a / a.sum()
             a = torch.where(a < 1e-25, 0.0, a)
             fwd[t] = float(a.sum(0).numpy()[near[t]].sum())
             if not start <= s.t[t] <= end:
                 continue
-            em = sm._emission(obs, t).amax(0).numpy()
+            em = em_t.amax(0).numpy()
             e_t, e_k = em[iy_t[t], ix_t[t]], em[iy_k[t], ix_k[t]]
             err = float(np.linalg.norm(tr.xy[t] - s.gt_xy[t]))
             post = tr.zone_posterior[t, s.gt_zone[t]] if tr.zone_posterior is not None else 0.0
