@@ -141,10 +141,15 @@ def map_video(
 
 @router.get("/mapping")
 def get_mapping(store_id: str, db: DbSession, settings: SettingsDep) -> dict[str, Any]:
-    """Every mapped piece's path on the floor plan (metres), its status and scores."""
+    """Every mapped piece's path on the floor plan (metres), its status and scores; how many
+    frames an accept would label now (``labelled_frames``; refused under ``min_train_frames``)
+    and the store's latest accept job."""
     if db.get(service.Store, store_id) is None:
         raise HTTPException(404, f"no store {store_id!r}")
-    return service.store_placement(db, settings, store_id)
+    out = service.store_placement(db, settings, store_id)
+    job = out["accept_job"]
+    out["accept_job"] = None if job is None else JobOut.model_validate(job).model_dump(mode="json")
+    return out
 
 
 @router.post("/mapping/pieces/{piece_id}/points")

@@ -20,6 +20,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from backend.core.settings import Settings
+from backend.domain.labels import LABEL_FPS, MIN_TRAIN_FRAMES, label_counts
 from backend.domain.placement import Nudge, misfit, misfit_text, set_points
 from backend.domain.placement import nudge_piece as domain_nudge_piece
 from backend.domain.planfit import PlanGrids, rechain_after, rescore
@@ -176,9 +177,16 @@ def queue_map(db: Session, *, settings: Settings, mv: MappingVideo, user_id: int
 def queue_accept(
     db: Session, *, settings: Settings, store_id: str, user_id: int | None, epochs: int = 30
 ) -> Job:
-    mapped = list_mapping_videos(db, store_id, state=MappingState.mapped.value)
-    if not mapped:
+    """Queue the accept job, or refuse up front (409, in words) when it could not train a model:
+    no mapped video, or placed pieces that label fewer frames than training needs."""
+    from backend.stores.service import get_store_spec
+
+    merged = merged_placement(db, settings, store_id)
+    if merged is None:
         raise UploadError("no mapped video yet: upload mapping videos and map them first", 409)
+    n = sum(label_counts(merged, get_store_spec(db, store_id)).values())
+    if n < MIN_TRAIN_FRAMES:
+        raise UploadError(too_few_labels_text(n), 409)
     return queue.enqueue(
         db,
         kind="map",
@@ -187,6 +195,33 @@ def queue_accept(
         created_by=user_id,
         max_attempts=1,
     )
+
+
+def too_few_labels_text(n: int) -> str:
+    return (
+        f"the placed pieces label {n} frames ({LABEL_FPS:g} per second of placed video); training"
+        f" needs at least {MIN_TRAIN_FRAMES}: place more pieces (select a waiting one and click"
+        " where its first and last keyframes were) or upload more mapping video"
+    )
+
+
+def merged_placement(db: Session, settings: Settings, store_id: str) -> dict[str, Any] | None:
+    """The placement files of every mapped video of the store as one document (what the accept
+    job labels), or None if no video is mapped."""
+    docs = []
+    for mv in list_mapping_videos(db, store_id, state=MappingState.mapped.value):
+        f = placement_file(settings, mv)
+        if f.exists():
+            docs.append(json.loads(f.read_text()))
+    if not docs:
+        return None
+    return {
+        "version": 1,
+        "store_id": store_id,
+        "runs": [r for d in docs for r in d["runs"]],
+        "pieces": [p for d in docs for p in d["pieces"]],
+        "unplaced_spans": [s for d in docs for s in d["unplaced_spans"]],
+    }
 
 
 def list_mapping_videos(db: Session, store_id: str, state: str | None = None) -> list[MappingVideo]:
@@ -198,15 +233,28 @@ def list_mapping_videos(db: Session, store_id: str, state: str | None = None) ->
 
 def store_placement(db: Session, settings: Settings, store_id: str) -> dict[str, Any]:
     """Every mapped video's pieces in floor-plan metres, with their scores, for the store page."""
+    from backend.stores.service import get_store_spec
+
     runs: list[dict[str, Any]] = []
     pieces: list[dict[str, Any]] = []
     spans: list[dict[str, Any]] = []
+    spec: StoreSpec | None = None
     for mv in list_mapping_videos(db, store_id, state=MappingState.mapped.value):
         f = placement_file(settings, mv)
         if not f.exists():
             continue
         doc = json.loads(f.read_text())
-        runs += [{**r, "mapping_video_id": mv.id, "video": mv.original_name} for r in doc["runs"]]
+        spec = spec or get_store_spec(db, store_id)
+        counts = label_counts(doc, spec)
+        runs += [
+            {
+                **r,
+                "mapping_video_id": mv.id,
+                "video": mv.original_name,
+                "labelled_frames": counts[r["run_id"]],
+            }
+            for r in doc["runs"]
+        ]
         spans += doc["unplaced_spans"]
         for d in doc["pieces"]:
             pl = d.get("placement") or d.get("candidate")
@@ -231,7 +279,28 @@ def store_placement(db: Session, settings: Settings, store_id: str) -> dict[str,
                     "path": path,
                 }
             )
-    return {"store_id": store_id, "runs": runs, "pieces": pieces, "unplaced_spans": spans}
+    return {
+        "store_id": store_id,
+        "runs": runs,
+        "pieces": pieces,
+        "unplaced_spans": spans,
+        # what an accept now would label, and what training needs (the accept is refused below it)
+        "labelled_frames": sum(r["labelled_frames"] for r in runs),
+        "label_fps": LABEL_FPS,
+        "min_train_frames": MIN_TRAIN_FRAMES,
+        "accept_job": latest_accept_job(db, store_id),
+    }
+
+
+def latest_accept_job(db: Session, store_id: str) -> Job | None:
+    """The store's most recent accept (labels + training) job, so a reloaded page follows it."""
+    q = (
+        select(Job)
+        .where(Job.kind == "map", Job.store_id == store_id)
+        .order_by(Job.id.desc())
+        .limit(200)
+    )
+    return next((j for j in db.execute(q).scalars() if j.payload.get("action") == "accept"), None)
 
 
 @contextlib.contextmanager

@@ -189,11 +189,29 @@ def test_owner_uploads_a_mapping_video_checks_the_pieces_and_gets_a_model(
         assert placed_by_points, "none of the three longest waiting pieces fits its true points"
         expect(page.get_by_test_id(f"method-{placed_by_points}")).to_have_text("your points")
 
+    # the video's row counts the pieces placed now, the admin's included
+    now = page.request.get(f"/api/stores/{STORE}/mapping").json()["pieces"]
+    n_placed = sum(p["status"] == "placed" for p in now)
+    assert n_placed > len(placed) or not waiting
+    expect(page.get_by_test_id(f"placed-{now[0]['mapping_video_id']}")).to_have_text(
+        f"{n_placed} of {len(now)}"
+    )
+    # the page says beforehand how many frames the accept will label (the API refuses fewer
+    # than training needs, and the button is off)
+    promised = page.request.get(f"/api/stores/{STORE}/mapping").json()["labelled_frames"]
+    assert promised >= 20, promised
+    expect(page.get_by_test_id("labelled-frames")).to_have_text(
+        f"The placed pieces label {promised} frames (3 per second of placed video)."
+    )
     # accept: labels, then a model trained and activated by the job; its progress shows
     page.get_by_test_id("accept").click()
     expect(
         page.get_by_role("status").filter(has_text="writes the labels and trains a model")
     ).to_be_visible()
+    expect(page.get_by_role("progressbar", name="labels and training")).to_be_visible()
+    # a reload does not lose the job: the page finds the store's accept job and follows it
+    # (labels and training take minutes; the reload a second)
+    page.reload()
     expect(page.get_by_role("progressbar", name="labels and training")).to_be_visible()
     expect(
         page.get_by_role("status").filter(has_text="wrote the labels and trained a model")

@@ -134,6 +134,7 @@ def test_admin_maps_a_store_from_its_video(
     assert client.get("/api/stores/demo/models").json() == []
     # accept: labels from the placed pieces, then a model trained on them (few epochs: the
     # story, not the accuracy) registered and activated by the same job
+    promised = client.get("/api/stores/demo/mapping").json()["labelled_frames"]
     r = client.post("/api/stores/demo/mapping/accept", params={"epochs": 2})
     assert r.status_code == 202 and r.json()["kind"] == "map", r.text
     job_id = r.json()["id"]
@@ -150,3 +151,6 @@ def test_admin_maps_a_store_from_its_video(
     assert len(versions) == 1 and versions[0]["active"] is True, versions
     labels = settings.data_dir / "mapping" / "demo" / "labels"
     assert any(p.name.startswith("train_set") for p in labels.rglob("*")), list(labels.rglob("*"))
+    # the store page said beforehand how many frames the accept would label: it did
+    written = (labels / "train_set" / "train_set.txt").read_text().splitlines()
+    assert len(written) == promised >= 20

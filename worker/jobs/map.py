@@ -8,7 +8,6 @@ payload {"action": "accept"}: the placed pieces of every mapped video -> EgoCart
 
 from __future__ import annotations
 
-import json
 import shutil
 from datetime import UTC, datetime
 from pathlib import Path
@@ -103,20 +102,9 @@ def _accept(ctx: JobContext) -> None:
     store_id = ctx.job.store_id or ""
     with session_scope(url, writes=False) as db:
         spec = get_store_spec(db, store_id)
-        docs = []
-        for mv in service.list_mapping_videos(db, store_id, state=MappingState.mapped.value):
-            f = service.placement_file(settings, mv)
-            if f.exists():
-                docs.append(json.loads(f.read_text()))
-    if not docs:
+        merged = service.merged_placement(db, settings, store_id)
+    if merged is None:
         raise JobFailed("no mapped video to accept")
-    merged = {
-        "version": 1,
-        "store_id": store_id,
-        "runs": [r for d in docs for r in d["runs"]],
-        "pieces": [p for d in docs for p in d["pieces"]],
-        "unplaced_spans": [s for d in docs for s in d["unplaced_spans"]],
-    }
     labels = service.mapping_dir(settings, store_id) / "labels"
     ctx.progress(2, "labels", force=True)
     try:

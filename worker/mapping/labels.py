@@ -1,10 +1,8 @@
 """Labels from a placement: a pose for every sampled video frame, written as an EgoCart split.
 
-Within a piece, poses between keyframes are interpolated by frame index (position linearly,
-heading along the shorter arc). Between two placed pieces of the same run a gap of at most
-``MAX_GAP_S`` (a stop or a turn on the spot, where SfM usually breaks) is bridged the same way;
-longer gaps and unplaced pieces stay unlabelled and are reported. Zones come from the store's
-zone map.
+Which frames get which pose and zone is ``backend.domain.labels`` (the API counts them with the
+same rule before an accept); this module decodes those frames and writes them. Unplaced stretches
+stay unlabelled and are reported.
 """
 
 from __future__ import annotations
@@ -19,70 +17,18 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
+from backend.domain.labels import LABEL_FPS, frame_poses, run_frame_count, sampled_labels
 from backend.domain.spec import StoreSpec
-from worker.mapping.doc import piece_from_doc
 from worker.mapping.pipeline import depth_dir_for
-from worker.sim import geometry
 
-MAX_GAP_S = 4.0
-
-
-def frame_poses(doc: dict[str, Any], run_id: str) -> dict[str, np.ndarray]:
-    """x, y, u, v and `valid` for every video frame of one run."""
-    run = next(r for r in doc["runs"] if r["run_id"] == run_id)
-    n, fps = int(run["n_frames"]), float(run["fps"])
-    kf_f: list[np.ndarray] = []
-    kf_xy: list[np.ndarray] = []
-    kf_th: list[np.ndarray] = []
-    for d in doc["pieces"]:
-        if d["run_id"] != run_id or d.get("placement") is None:
-            continue
-        p = piece_from_doc(d)
-        R, t = np.asarray(d["placement"]["R"]), np.asarray(d["placement"]["t"])
-        xy = p.xy @ R.T + t
-        uv = p.uv @ R.T
-        kf_f.append(p.frames)
-        kf_xy.append(xy)
-        kf_th.append(np.unwrap(np.arctan2(uv[:, 1], uv[:, 0])))
-    out = {k: np.full(n, np.nan) for k in ("x", "y", "u", "v")}
-    valid = np.zeros(n, bool)
-    if not kf_f:
-        return {**out, "valid": valid}
-    order = np.argsort([f[0] for f in kf_f])
-    F = [kf_f[i] for i in order]
-    XY = [kf_xy[i] for i in order]
-    TH = [kf_th[i] for i in order]
-    # join pieces with short gaps into chains, then interpolate each chain
-    chains: list[tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray]]] = []
-    for f, xy, th in zip(F, XY, TH, strict=True):
-        if chains and (f[0] - chains[-1][0][-1][-1]) / fps <= MAX_GAP_S:
-            last_th = chains[-1][2][-1][-1]
-            th = th + 2 * np.pi * np.round((last_th - th[0]) / (2 * np.pi))
-            chains[-1][0].append(f)
-            chains[-1][1].append(xy)
-            chains[-1][2].append(th)
-        else:
-            chains.append(([f], [xy], [th]))
-    for fs, xys, ths in chains:
-        f = np.concatenate(fs)
-        xy = np.concatenate(xys)
-        th = np.concatenate(ths)
-        keep = np.r_[True, np.diff(f) > 0]
-        f, xy, th = f[keep], xy[keep], th[keep]
-        idx = np.arange(f[0], f[-1] + 1)
-        out["x"][idx] = np.interp(idx, f, xy[:, 0])
-        out["y"][idx] = np.interp(idx, f, xy[:, 1])
-        a = np.interp(idx, f, th)
-        out["u"][idx], out["v"][idx] = np.cos(a), np.sin(a)
-        valid[idx] = True
-    return {**out, "valid": valid}
+__all__ = ["frame_poses", "write_labels"]
 
 
 def write_labels(
     doc: dict[str, Any],
     spec: StoreSpec,
     out: Path,
-    sample_fps: float = 3.0,
+    sample_fps: float = LABEL_FPS,
     progress: Callable[[str, float], None] | None = None,
 ) -> dict[str, Any]:
     """Write ``out/train_set/{train_set.txt, rgb/, depth/, frames.parquet}`` and a summary."""
@@ -95,14 +41,10 @@ def write_labels(
     rows: list[dict[str, Any]] = []
     summary_runs = []
     for ri, run in enumerate(doc["runs"]):
-        poses = frame_poses(doc, run["run_id"])
+        poses, pick, zones = sampled_labels(doc, run["run_id"], spec, sample_fps)
         fps = float(run["fps"])
-        n = int(run["n_frames"])
+        n = run_frame_count(doc, run)
         step = max(1, round(fps / sample_fps))
-        pick = [i for i in range(0, n, step) if poses["valid"][i]]
-        zones: list[int] = (
-            geometry.zone_of(spec, poses["x"][pick], poses["y"][pick]).tolist() if pick else []
-        )
         video = Path(run["video"])
         ddir = depth_dir_for(video)
         cap = cv2.VideoCapture(str(video))
@@ -116,7 +58,7 @@ def write_labels(
             i += 1
             if i > pick[-1]:
                 break
-            if i not in want or zone_at[i] < 0:
+            if i not in want:
                 continue
             k = len(lines)
             rgb, dep = f"rgb/{k:06d}.jpg", f"depth/{k:06d}.png"

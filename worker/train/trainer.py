@@ -15,6 +15,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
+from backend.domain.labels import MIN_TRAIN_FRAMES
 from backend.domain.spec import StoreSpec
 from worker.localize.artifact import save_artifact
 from worker.localize.backbone import (
@@ -355,8 +356,10 @@ def train_store_model(
 ) -> dict[str, Any]:
     """Train, calibrate the smoother on held-out blocks, write the model directory; returns metrics."""
     cfg = cfg or TrainConfig()
-    if len(frames) < 20:
-        raise LocalizationError(f"need at least 20 frames with poses to train, got {len(frames)}")
+    if len(frames) < MIN_TRAIN_FRAMES:
+        raise LocalizationError(
+            f"need at least {MIN_TRAIN_FRAMES} frames with poses to train, got {len(frames)}"
+        )
     n_zones = len(store.zones)
     if frames.zone.min() < 0 or frames.zone.max() >= n_zones:
         raise LocalizationError(f"zone labels outside 0..{n_zones - 1} of store {store.slug}")

@@ -31,6 +31,12 @@ interface Span {
 interface MappingDoc {
   pieces: Piece[];
   unplaced_spans: Span[];
+  // what an accept now would label, and the least training takes (the API refuses fewer)
+  labelled_frames: number;
+  label_fps: number;
+  min_train_frames: number;
+  // the store's latest accept job: a reloaded page follows it
+  accept_job: Job | null;
 }
 
 async function postFile(url: string, file: File): Promise<unknown> {
@@ -118,6 +124,10 @@ export function MappingPage({ id }: { id: string }) {
   const [jobs, setJobs] = useState<Record<number, Job>>({});
   const [pollTick, setPollTick] = useState(0);
   const [modelsKey, setModelsKey] = useState(0);
+  // a reloaded page picks up the store's latest accept job (its bar, or how it ended)
+  useEffect(() => {
+    if (!acceptJob && doc.state === "ok" && doc.data.accept_job) setAcceptJob(doc.data.accept_job);
+  }, [doc]);
   const liveVideoJobs =
     videos.state === "ok"
       ? videos.data.filter((v) => (v.state === "queued" || v.state === "mapping") && v.job_id != null).map((v) => v.job_id as number)
@@ -171,6 +181,13 @@ export function MappingPage({ id }: { id: string }) {
   const s = store.data;
   const pieces = doc.state === "ok" ? doc.data.pieces : [];
   const sel = pieces.find((p) => p.id === selected) ?? null;
+  // pieces placed now (the admin's points and drags included), not when the map job ended
+  const placedText = (v: MappingVideo) => {
+    const mine = pieces.filter((p) => p.mapping_video_id === v.id);
+    if (mine.length) return `${mine.filter((p) => p.status === "placed").length} of ${mine.length}`;
+    return v.summary ? `${String(v.summary.placed)} of ${String(v.summary.pieces)}` : "–";
+  };
+  const enoughLabels = doc.state === "ok" && doc.data.labelled_frames >= doc.data.min_train_frames;
   // a run is a mapping video: the owner knows it by the file they uploaded, not by its id
   const videoName = (runId: string) =>
     (videos.state === "ok" ? videos.data.find((v) => v.id === runId)?.original_name : undefined) ?? runId;
@@ -268,10 +285,12 @@ export function MappingPage({ id }: { id: string }) {
       return;
     }
     setClicks([]);
+    setBusy(true);
     const r = await api.POST("/api/stores/{store_id}/mapping/pieces/{piece_id}/points", {
       params: { path: { store_id: id, piece_id: sel.id } },
       body: { pairs: [[sel.frames[0], next[0][0], next[0][1]], [sel.frames[sel.frames.length - 1], next[1][0], next[1][1]]] },
     });
+    setBusy(false);
     if (r.error) setMsg({ error: true, text: errorText(r.error, r.response.status) });
     else {
       const data = r.data as { placement?: { residual_m?: number }; candidate?: { misfit?: boolean }; message?: string };
@@ -339,7 +358,7 @@ export function MappingPage({ id }: { id: string }) {
                     )}
                   </td>
                   <td>{v.depth_frames}</td>
-                  <td>{v.summary ? `${String(v.summary.placed)} of ${String(v.summary.pieces)}` : "–"}</td>
+                  <td data-testid={`placed-${v.id}`}>{placedText(v)}</td>
                   <td data-testid={`plan-fit-${v.id}`}>{typeof v.summary?.plan_fit === "number" ? `${(100 * v.summary.plan_fit).toFixed(0)} %` : "–"}</td>
                   <td>{v.error ?? (typeof v.summary?.warning === "string" ? v.summary.warning : "")}</td>
                 </tr>
@@ -397,6 +416,11 @@ export function MappingPage({ id }: { id: string }) {
               <button type="button" disabled={busy || !(sel.placement ?? sel.candidate)} onClick={() => nudge({ mirror: true }, "mirrored")}>
                 Mirror
               </button>
+              {busy && (
+                <span class="muted" role="status" data-testid="piece-saving">
+                  Placing {pieceName(sel)} and searching its neighbours again…
+                </span>
+              )}
             </p>
           </div>
         )}
@@ -445,9 +469,17 @@ export function MappingPage({ id }: { id: string }) {
       )}
       {admin && (
         <p>
-          <button type="button" onClick={accept} disabled={!pieces.some((p) => p.status === "placed")} data-testid="accept">
+          <button type="button" onClick={accept} disabled={!enoughLabels} data-testid="accept">
             Accept and train a model
           </button>{" "}
+          {doc.state === "ok" && pieces.length > 0 && (
+            <span class={enoughLabels ? "muted" : "error"} data-testid="labelled-frames">
+              {`The placed pieces label ${doc.data.labelled_frames} frames (${doc.data.label_fps} per second of placed video)`}
+              {enoughLabels
+                ? "."
+                : `; training needs at least ${doc.data.min_train_frames}: place more pieces (Correct a waiting one, then click where its first and last keyframes were) or upload more mapping video.`}
+            </span>
+          )}{" "}
           {acceptJob && (
             <span class="muted" data-testid="accept-job">
               job {acceptJob.id}: {acceptJob.state}

@@ -1,0 +1,112 @@
+"""Which frames of a store's mapping videos the placed pieces label: one rule for the worker,
+which writes the labels when the admin accepts, and the API, which says before the accept how
+many labelled frames it would give and refuses an accept that could not train a model.
+
+A pose for every video frame: within a piece, poses between keyframes are interpolated by frame
+index (position linearly, heading along the shorter arc). Between two placed pieces of the same
+run a gap of at most ``MAX_GAP_S`` (a stop or a turn on the spot, where SfM usually breaks) is
+bridged the same way; longer gaps and unplaced pieces stay unlabelled. Frames are then sampled at
+``LABEL_FPS`` and those outside every zone of the store's zone map are dropped.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from backend.domain.placement import piece_from_doc
+from backend.domain.spec import StoreSpec
+from backend.domain.zones import zone_of
+
+MAX_GAP_S = 4.0
+# labels are sampled from the 10 fps mapping video at this rate (what `accept` writes)
+LABEL_FPS = 3.0
+# fewer labelled frames than this and training refuses (worker.train.trainer)
+MIN_TRAIN_FRAMES = 20
+
+
+def run_frame_count(doc: dict[str, Any], run: dict[str, Any]) -> int:
+    """Frames of a run's video: its ``n_frames``, or (a document without it) up to its last
+    keyframe."""
+    if run.get("n_frames") is not None:
+        return int(run["n_frames"])
+    last = [max(d["frames"]) for d in doc["pieces"] if d["run_id"] == run["run_id"] and d["frames"]]
+    return int(max(last)) + 1 if last else 0
+
+
+def frame_poses(doc: dict[str, Any], run_id: str) -> dict[str, np.ndarray]:
+    """x, y, u, v and `valid` for every video frame of one run."""
+    run = next(r for r in doc["runs"] if r["run_id"] == run_id)
+    n, fps = run_frame_count(doc, run), float(run["fps"])
+    kf_f: list[np.ndarray] = []
+    kf_xy: list[np.ndarray] = []
+    kf_th: list[np.ndarray] = []
+    for d in doc["pieces"]:
+        if d["run_id"] != run_id or d.get("placement") is None:
+            continue
+        p = piece_from_doc(d)
+        R, t = np.asarray(d["placement"]["R"]), np.asarray(d["placement"]["t"])
+        xy = p.xy @ R.T + t
+        uv = p.uv @ R.T
+        kf_f.append(p.frames)
+        kf_xy.append(xy)
+        kf_th.append(np.unwrap(np.arctan2(uv[:, 1], uv[:, 0])))
+    out = {k: np.full(n, np.nan) for k in ("x", "y", "u", "v")}
+    valid = np.zeros(n, bool)
+    if not kf_f:
+        return {**out, "valid": valid}
+    order = np.argsort([f[0] for f in kf_f])
+    F = [kf_f[i] for i in order]
+    XY = [kf_xy[i] for i in order]
+    TH = [kf_th[i] for i in order]
+    # join pieces with short gaps into chains, then interpolate each chain
+    chains: list[tuple[list[np.ndarray], list[np.ndarray], list[np.ndarray]]] = []
+    for f, xy, th in zip(F, XY, TH, strict=True):
+        if chains and (f[0] - chains[-1][0][-1][-1]) / fps <= MAX_GAP_S:
+            last_th = chains[-1][2][-1][-1]
+            th = th + 2 * np.pi * np.round((last_th - th[0]) / (2 * np.pi))
+            chains[-1][0].append(f)
+            chains[-1][1].append(xy)
+            chains[-1][2].append(th)
+        else:
+            chains.append(([f], [xy], [th]))
+    for fs, xys, ths in chains:
+        f = np.concatenate(fs)
+        xy = np.concatenate(xys)
+        th = np.concatenate(ths)
+        keep = np.r_[True, np.diff(f) > 0]
+        f, xy, th = f[keep], xy[keep], th[keep]
+        idx = np.arange(f[0], min(f[-1] + 1, n))
+        out["x"][idx] = np.interp(idx, f, xy[:, 0])
+        out["y"][idx] = np.interp(idx, f, xy[:, 1])
+        a = np.interp(idx, f, th)
+        out["u"][idx], out["v"][idx] = np.cos(a), np.sin(a)
+        valid[idx] = True
+    return {**out, "valid": valid}
+
+
+def sampled_labels(
+    doc: dict[str, Any], run_id: str, spec: StoreSpec, sample_fps: float = LABEL_FPS
+) -> tuple[dict[str, np.ndarray], list[int], list[int]]:
+    """(every frame's pose, the labelled frames, their zones): the frames sampled at
+    ``sample_fps`` that have a pose and lie in a zone of ``spec``."""
+    run = next(r for r in doc["runs"] if r["run_id"] == run_id)
+    poses = frame_poses(doc, run_id)
+    step = max(1, round(float(run["fps"]) / sample_fps))
+    pick = np.arange(0, len(poses["valid"]), step)
+    pick = pick[poses["valid"][pick]]
+    if not len(pick):
+        return poses, [], []
+    zones = zone_of(spec, poses["x"][pick], poses["y"][pick])
+    inside = zones >= 0
+    return poses, pick[inside].tolist(), zones[inside].tolist()
+
+
+def label_counts(
+    doc: dict[str, Any], spec: StoreSpec, sample_fps: float = LABEL_FPS
+) -> dict[str, int]:
+    """Labelled frames per run that an accept of ``doc`` would write now."""
+    return {
+        r["run_id"]: len(sampled_labels(doc, r["run_id"], spec, sample_fps)[1]) for r in doc["runs"]
+    }
