@@ -11,6 +11,7 @@ bridged the same way; longer gaps and unplaced pieces stay unlabelled. Frames ar
 
 from __future__ import annotations
 
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -103,10 +104,29 @@ def sampled_labels(
     return poses, pick[inside].tolist(), zones[inside].tolist()
 
 
-def label_counts(
-    doc: dict[str, Any], spec: StoreSpec, sample_fps: float = LABEL_FPS
-) -> dict[str, int]:
-    """Labelled frames per run that an accept of ``doc`` would write now."""
-    return {
-        r["run_id"]: len(sampled_labels(doc, r["run_id"], spec, sample_fps)[1]) for r in doc["runs"]
-    }
+@dataclass
+class LabelTally:
+    """What an accept of a placement would label now: frames per run, and the zones they lie in."""
+
+    frames: dict[str, int] = field(default_factory=dict)
+    zones: set[int] = field(default_factory=set)
+
+    def add(self, other: LabelTally) -> None:
+        self.frames.update(other.frames)
+        self.zones |= other.zones
+
+    def total(self) -> int:
+        return sum(self.frames.values())
+
+    def zones_missing(self, spec: StoreSpec) -> list[str]:
+        """Names of the store's zones with no labelled frame (a mapping video should pass them)."""
+        return [z.name for z in spec.zones if z.id not in self.zones]
+
+
+def tally_labels(doc: dict[str, Any], spec: StoreSpec, sample_fps: float = LABEL_FPS) -> LabelTally:
+    out = LabelTally()
+    for r in doc["runs"]:
+        _poses, pick, zones = sampled_labels(doc, r["run_id"], spec, sample_fps)
+        out.frames[r["run_id"]] = len(pick)
+        out.zones.update(zones)
+    return out

@@ -20,7 +20,7 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from backend.core.settings import Settings
-from backend.domain.labels import LABEL_FPS, MIN_TRAIN_FRAMES, label_counts
+from backend.domain.labels import LABEL_FPS, MIN_TRAIN_FRAMES, LabelTally, tally_labels
 from backend.domain.placement import Nudge, misfit, misfit_text, set_points
 from backend.domain.placement import nudge_piece as domain_nudge_piece
 from backend.domain.planfit import PlanGrids, rechain_after, rescore
@@ -184,7 +184,7 @@ def queue_accept(
     merged = merged_placement(db, settings, store_id)
     if merged is None:
         raise UploadError("no mapped video yet: upload mapping videos and map them first", 409)
-    n = sum(label_counts(merged, get_store_spec(db, store_id)).values())
+    n = tally_labels(merged, get_store_spec(db, store_id)).total()
     if n < MIN_TRAIN_FRAMES:
         raise UploadError(too_few_labels_text(n), 409)
     return queue.enqueue(
@@ -238,20 +238,21 @@ def store_placement(db: Session, settings: Settings, store_id: str) -> dict[str,
     runs: list[dict[str, Any]] = []
     pieces: list[dict[str, Any]] = []
     spans: list[dict[str, Any]] = []
-    spec: StoreSpec | None = None
+    spec = get_store_spec(db, store_id)
+    tally = LabelTally()
     for mv in list_mapping_videos(db, store_id, state=MappingState.mapped.value):
         f = placement_file(settings, mv)
         if not f.exists():
             continue
         doc = json.loads(f.read_text())
-        spec = spec or get_store_spec(db, store_id)
-        counts = label_counts(doc, spec)
+        mine = tally_labels(doc, spec)
+        tally.add(mine)
         runs += [
             {
                 **r,
                 "mapping_video_id": mv.id,
                 "video": mv.original_name,
-                "labelled_frames": counts[r["run_id"]],
+                "labelled_frames": mine.frames[r["run_id"]],
             }
             for r in doc["runs"]
         ]
@@ -285,9 +286,11 @@ def store_placement(db: Session, settings: Settings, store_id: str) -> dict[str,
         "pieces": pieces,
         "unplaced_spans": spans,
         # what an accept now would label, and what training needs (the accept is refused below it)
-        "labelled_frames": sum(r["labelled_frames"] for r in runs),
+        "labelled_frames": tally.total(),
         "label_fps": LABEL_FPS,
         "min_train_frames": MIN_TRAIN_FRAMES,
+        # zones no labelled frame lies in yet: the model would never learn them
+        "zones_missing": tally.zones_missing(spec) if runs else [],
         "accept_job": latest_accept_job(db, store_id),
     }
 

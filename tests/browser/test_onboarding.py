@@ -198,8 +198,14 @@ def test_owner_uploads_a_mapping_video_checks_the_pieces_and_gets_a_model(
     )
     # the page says beforehand how many frames the accept will label (the API refuses fewer
     # than training needs, and the button is off)
-    promised = page.request.get(f"/api/stores/{STORE}/mapping").json()["labelled_frames"]
+    mapping = page.request.get(f"/api/stores/{STORE}/mapping").json()
+    promised = mapping["labelled_frames"]
     assert promised >= 20, promised
+    # a 45 s clip from the entrance does not pass every zone: the page names those it missed
+    assert mapping["zones_missing"], mapping["zones_missing"]
+    expect(page.get_by_test_id("zones-missing")).to_contain_text(
+        ", ".join(mapping["zones_missing"])
+    )
     expect(page.get_by_test_id("labelled-frames")).to_have_text(
         f"The placed pieces label {promised} frames (3 per second of placed video)."
     )

@@ -57,6 +57,8 @@ def test_an_accept_with_nothing_placed_is_refused_then_queued_once_pieces_are_pl
         page = client.get("/api/stores/demo/mapping").json()
         assert page["labelled_frames"] == 0 and page["min_train_frames"] == 20
         assert page["accept_job"] is None
+        all_zones = [z.name for z in build_demo_store().zones]
+        assert page["zones_missing"] == all_zones  # nothing labelled: every zone is named
         jobs_before = _jobs(settings)
         r = client.post("/api/stores/demo/mapping/accept", headers=csrf)
         assert r.status_code == 409, r.text
@@ -69,6 +71,9 @@ def test_an_accept_with_nothing_placed_is_refused_then_queued_once_pieces_are_pl
         page = client.get("/api/stores/demo/mapping").json()
         assert page["labelled_frames"] >= 20, page["labelled_frames"]
         assert page["runs"][0]["labelled_frames"] == page["labelled_frames"]
+        # the run goes up one aisle: its zones are labelled now, the rest of the store is named
+        missing = set(page["zones_missing"])
+        assert 0 < len(all_zones) - len(missing) <= 3 and missing < set(all_zones), missing
         r = client.post("/api/stores/demo/mapping/accept", headers=csrf)
         assert r.status_code == 202, r.text
         job = r.json()

@@ -35,6 +35,8 @@ interface MappingDoc {
   labelled_frames: number;
   label_fps: number;
   min_train_frames: number;
+  // the store's zones no labelled frame lies in yet (the model would never learn them)
+  zones_missing: string[];
   // the store's latest accept job: a reloaded page follows it
   accept_job: Job | null;
 }
@@ -478,6 +480,11 @@ export function MappingPage({ id }: { id: string }) {
               {enoughLabels
                 ? "."
                 : `; training needs at least ${doc.data.min_train_frames}: place more pieces (Correct a waiting one, then click where its first and last keyframes were) or upload more mapping video.`}
+            </span>
+          )}{" "}
+          {doc.state === "ok" && doc.data.zones_missing.length > 0 && (
+            <span class="warning-text" data-testid="zones-missing">
+              {`No labelled frame in ${doc.data.zones_missing.length === 1 ? "zone" : `${doc.data.zones_missing.length} zones`} yet: ${doc.data.zones_missing.join(", ")}. A model cannot learn where they are: record a mapping video through them, or place the pieces that pass them.`}
             </span>
           )}{" "}
           {acceptJob && (
