@@ -60,7 +60,9 @@ class SfmSettings:
     bundle adjustment runs each time the registered images grow by this factor;
     ``ba_global_iterations`` / ``ba_local_iterations``: the iteration cap of each global / local
     bundle adjustment (-1: COLMAP's own); ``ba_global_refinements``: how many times a global
-    bundle adjustment is run again after filtering outliers.
+    bundle adjustment is run again after filtering outliers; ``upright``: SIFT without an
+    orientation; ``watermark``: COLMAP's check of each pair for a fixed overlay;
+    ``max_orientations``: descriptors per keypoint, one per dominant orientation (COLMAP: 2).
 
     The three global bundle adjustment settings are not COLMAP's (1.1, no cap, 5; ``COLMAP``
     below): chosen on 2026-12-20 with ``egocart bench sfm`` on the first 120 s of the egocart
@@ -78,6 +80,7 @@ class SfmSettings:
     ba_local_iterations: int = -1
     upright: bool = False
     watermark: bool = True
+    max_orientations: int = 2
 
 
 SFM = SfmSettings()
@@ -145,6 +148,7 @@ def reconstruct(
     eo.sift.max_num_features = settings.max_features
     eo.sift.first_octave = settings.first_octave
     eo.sift.upright = settings.upright
+    eo.sift.max_num_orientations = settings.max_orientations
     pycolmap.extract_features(
         db,
         imdir,
