@@ -56,7 +56,9 @@ class SfmSettings:
 
     ``max_features``: SIFT keypoints kept per image; ``first_octave`` -1 doubles the image first
     (COLMAP's default), 0 does not; ``overlap`` / ``quadratic``: each keyframe is matched with the
-    next ``overlap`` ones (and, quadratic, the 2^k-th ones too); ``ba_global_ratio``: a global
+    next ``overlap`` ones, or, quadratic, with the 1st, 2nd, 4th, ... 2^(overlap-1)-th next ones
+    instead (COLMAP 4.2.1's ``SequentialPairGenerator``: with 10 and segments of at most 150
+    keyframes, 8 pairs per keyframe: +1, +2, +4, ... +128); ``ba_global_ratio``: a global
     bundle adjustment runs each time the registered images grow by this factor;
     ``ba_global_iterations`` / ``ba_local_iterations``: the iteration cap of each global / local
     bundle adjustment (-1: COLMAP's own); ``ba_global_refinements``: how many times a global

@@ -32,7 +32,8 @@ Step 3 (2026-12-21), upright SIFT and COLMAP's watermark check, neither kept:
     egocart bench sfm --data S --run train-00 --seconds 120 --try upright:upright=true --rounds 2
 
 Step 4 (2026-12-21, later), matching without the quadratic neighbours (each keyframe with the next
-10 only, not also the 16th, 32nd, 64th and 128th after it) and one descriptor per keypoint:
+10, instead of with the 1st, 2nd, 4th, ... 128th next: COLMAP's quadratic pairs replace the
+linear ones, they do not add to them) and one descriptor per keypoint:
 
     egocart bench sfm --data S --run train-00 --seconds 120 --try noquad:quadratic=false \
         --try ori1:max_orientations=1 --json sfm-step4.json
