@@ -27,7 +27,7 @@ LABEL_FPS = 3.0
 MIN_TRAIN_FRAMES = 20
 
 
-def run_frame_count(doc: dict[str, Any], run: dict[str, Any]) -> int:
+def _run_frame_count(doc: dict[str, Any], run: dict[str, Any]) -> int:
     """Frames of a run's video: its ``n_frames``, or (a document without it) up to its last
     keyframe."""
     if run.get("n_frames") is not None:
@@ -39,7 +39,7 @@ def run_frame_count(doc: dict[str, Any], run: dict[str, Any]) -> int:
 def frame_poses(doc: dict[str, Any], run_id: str) -> dict[str, np.ndarray]:
     """x, y, u, v and `valid` for every video frame of one run."""
     run = next(r for r in doc["runs"] if r["run_id"] == run_id)
-    n, fps = run_frame_count(doc, run), float(run["fps"])
+    n, fps = _run_frame_count(doc, run), float(run["fps"])
     kf_f: list[np.ndarray] = []
     kf_xy: list[np.ndarray] = []
     kf_th: list[np.ndarray] = []
@@ -87,6 +87,11 @@ def frame_poses(doc: dict[str, Any], run_id: str) -> dict[str, np.ndarray]:
     return {**out, "valid": valid}
 
 
+def label_step(run: dict[str, Any], sample_fps: float = LABEL_FPS) -> int:
+    """Every how many video frames of a run one is labelled."""
+    return max(1, round(float(run["fps"]) / sample_fps))
+
+
 def sampled_labels(
     doc: dict[str, Any], run_id: str, spec: StoreSpec, sample_fps: float = LABEL_FPS
 ) -> tuple[dict[str, np.ndarray], list[int], list[int]]:
@@ -94,8 +99,7 @@ def sampled_labels(
     ``sample_fps`` that have a pose and lie in a zone of ``spec``."""
     run = next(r for r in doc["runs"] if r["run_id"] == run_id)
     poses = frame_poses(doc, run_id)
-    step = max(1, round(float(run["fps"]) / sample_fps))
-    pick = np.arange(0, len(poses["valid"]), step)
+    pick = np.arange(0, len(poses["valid"]), label_step(run, sample_fps))
     pick = pick[poses["valid"][pick]]
     if not len(pick):
         return poses, [], []

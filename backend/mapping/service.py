@@ -205,14 +205,20 @@ def too_few_labels_text(n: int) -> str:
     )
 
 
-def merged_placement(db: Session, settings: Settings, store_id: str) -> dict[str, Any] | None:
-    """The placement files of every mapped video of the store as one document (what the accept
-    job labels), or None if no video is mapped."""
-    docs = []
+def placement_docs(
+    db: Session, settings: Settings, store_id: str
+) -> Iterator[tuple[MappingVideo, dict[str, Any]]]:
+    """Each mapped video of the store with its placement document (read from its file)."""
     for mv in list_mapping_videos(db, store_id, state=MappingState.mapped.value):
         f = placement_file(settings, mv)
         if f.exists():
-            docs.append(json.loads(f.read_text()))
+            yield mv, json.loads(f.read_text())
+
+
+def merged_placement(db: Session, settings: Settings, store_id: str) -> dict[str, Any] | None:
+    """The placement files of every mapped video of the store as one document (what the accept
+    job labels), or None if no video is mapped."""
+    docs = [doc for _mv, doc in placement_docs(db, settings, store_id)]
     if not docs:
         return None
     return {
@@ -240,11 +246,7 @@ def store_placement(db: Session, settings: Settings, store_id: str) -> dict[str,
     spans: list[dict[str, Any]] = []
     spec = get_store_spec(db, store_id)
     tally = LabelTally()
-    for mv in list_mapping_videos(db, store_id, state=MappingState.mapped.value):
-        f = placement_file(settings, mv)
-        if not f.exists():
-            continue
-        doc = json.loads(f.read_text())
+    for mv, doc in placement_docs(db, settings, store_id):
         mine = tally_labels(doc, spec)
         tally.add(mine)
         runs += [

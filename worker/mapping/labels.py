@@ -17,7 +17,7 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from backend.domain.labels import LABEL_FPS, frame_poses, run_frame_count, sampled_labels
+from backend.domain.labels import LABEL_FPS, frame_poses, label_step, sampled_labels
 from backend.domain.spec import StoreSpec
 from worker.mapping.pipeline import depth_dir_for
 
@@ -43,12 +43,10 @@ def write_labels(
     for ri, run in enumerate(doc["runs"]):
         poses, pick, zones = sampled_labels(doc, run["run_id"], spec, sample_fps)
         fps = float(run["fps"])
-        n = run_frame_count(doc, run)
-        step = max(1, round(fps / sample_fps))
+        step = label_step(run, sample_fps)
         video = Path(run["video"])
         ddir = depth_dir_for(video)
         cap = cv2.VideoCapture(str(video))
-        want = set(pick)
         zone_at = dict(zip(pick, [int(z) for z in zones], strict=True))
         i = -1
         while pick:
@@ -58,7 +56,7 @@ def write_labels(
             i += 1
             if i > pick[-1]:
                 break
-            if i not in want:
+            if i not in zone_at:
                 continue
             k = len(lines)
             rgb, dep = f"rgb/{k:06d}.jpg", f"depth/{k:06d}.png"
@@ -91,7 +89,7 @@ def write_labels(
         summary_runs.append(
             {
                 "run_id": run["run_id"],
-                "frames": n,
+                "frames": len(poses["valid"]),
                 "labelled_frac": round(float(poses["valid"].mean()), 4),
                 "written": sum(1 for r in rows if r["run_id"] == run["run_id"]),
             }
