@@ -117,9 +117,13 @@ def test_real_sessions_by_default_simulated_ones_opt_in_with_a_banner(page: Page
     # the comparison: the last 7 days with data against the 7 before, never the whole range
     cards = page.get_by_test_id("compare-cards")
     expect(cards).to_be_visible(timeout=30_000)
-    b_from = page.get_by_test_id("compare-b_from").input_value()
-    b_to = page.get_by_test_id("compare-b_to").input_value()
-    a_to = page.get_by_test_id("compare-a_to").input_value()
+    # the three dates in one read: after the source toggle the panel re-renders with the new
+    # data's periods, and three separate reads once took b_to from before and b_from from after
+    # it (5 days); within one render the periods always span 6 days
+    b_from, b_to, a_to = page.evaluate(
+        """() => ["compare-b_from", "compare-b_to", "compare-a_to"].map(
+            (id) => document.querySelector(`[data-testid="${id}"]`).value)"""
+    )
     days = (
         time.mktime(time.strptime(b_to, "%Y-%m-%d"))
         - time.mktime(time.strptime(b_from, "%Y-%m-%d"))
