@@ -42,6 +42,8 @@ import traceback
 from pathlib import Path
 from typing import Any
 
+from worker.threads import env_set
+
 log = logging.getLogger("egocart.worker")
 REPO_ROOT = Path(__file__).resolve().parents[1]
 
@@ -172,9 +174,7 @@ def _job_kind(req: dict[str, Any]) -> str:
 
 def preload_modules(names: tuple[str, ...]) -> str | None:
     """Import `names` in this process, one thread kept; why not, if another thread appeared."""
-    saved = {k: os.environ.get(k) for k in PRELOAD_ENV}
-    os.environ.update(PRELOAD_ENV)
-    try:
+    with env_set(PRELOAD_ENV):
         for name in names:
             try:
                 importlib.import_module(name)
@@ -184,12 +184,6 @@ def preload_modules(names: tuple[str, ...]) -> str | None:
             n = thread_count()
             if n > 1:
                 return f"{UNSAFE} importing {name} left the fork server with {n} threads"
-    finally:
-        for k, v in saved.items():
-            if v is None:
-                os.environ.pop(k, None)
-            else:
-                os.environ[k] = v
     return None
 
 

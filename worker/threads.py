@@ -11,6 +11,7 @@ from __future__ import annotations
 import contextlib
 import os
 import sys
+from collections.abc import Iterator
 
 ENV_KEY = "EGOCART_JOB_THREADS"
 
@@ -30,6 +31,12 @@ def slot_threads(concurrency: int, cpus: int | None = None) -> int:
     return max(1, (cpus or usable_cpus()) // max(1, concurrency))
 
 
+def slot_threads_now() -> int:
+    """The threads this job process was given (EGOCART_JOB_THREADS), else the usable cores."""
+    raw = os.environ.get(ENV_KEY, "").strip()
+    return int(raw) if raw.isdigit() and int(raw) > 0 else usable_cpus()
+
+
 def thread_env(threads: int) -> dict[str, str]:
     """Environment for a child process that should use `threads` threads (read at import)."""
     n = str(max(1, int(threads)))
@@ -46,10 +53,7 @@ def thread_env(threads: int) -> dict[str, str]:
 def apply_thread_limits(threads: int | None = None) -> int:
     """Set OpenCV's pool, and torch's if torch is loaded, in this process; the environment
     variables cover what loads later (torch reads OMP_NUM_THREADS when it starts)."""
-    if threads is None:
-        raw = os.environ.get(ENV_KEY, "").strip()
-        threads = int(raw) if raw.isdigit() and int(raw) > 0 else usable_cpus()
-    n = max(1, int(threads))
+    n = max(1, int(slot_threads_now() if threads is None else threads))
     for key, value in thread_env(n).items():
         os.environ.setdefault(key, value)
     import cv2
@@ -62,3 +66,19 @@ def apply_thread_limits(threads: int | None = None) -> int:
         with contextlib.suppress(RuntimeError):
             torch.set_num_interop_threads(1)
     return n
+
+
+@contextlib.contextmanager
+def env_set(values: dict[str, str]) -> Iterator[None]:
+    """``values`` in os.environ for the block (what a process started inside it inherits),
+    then the variables as they were."""
+    saved = {k: os.environ.get(k) for k in values}
+    os.environ.update(values)
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v

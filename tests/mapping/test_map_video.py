@@ -10,6 +10,7 @@ from __future__ import annotations
 import builtins
 import io
 import json
+import os
 from pathlib import Path
 from typing import Any
 
@@ -24,7 +25,34 @@ from worker.sim.store import build_demo_store
 POSE_FILES = ("train_set.txt", "test_set.txt", "frames.parquet", "trajectory", ".npz")
 
 
-def _guard_pose_reads(monkeypatch: pytest.MonkeyPatch) -> None:
+CHILD_GUARD = f"""
+import sys
+
+POSE_FILES = {POSE_FILES!r}
+
+
+def _no_pose_reads(event, args):
+    if event == "open" and args and isinstance(args[0], (str, bytes)):
+        name = args[0].decode() if isinstance(args[0], bytes) else args[0]
+        mode = args[1] if len(args) > 1 and isinstance(args[1], str) else "r"
+        if "r" in mode and any(p in name for p in POSE_FILES):
+            raise AssertionError(f"a mapping process read a pose file: {{name}}")
+
+
+sys.addaudithook(_no_pose_reads)
+"""
+
+
+def _guard_pose_reads(monkeypatch: pytest.MonkeyPatch, tmp: Path | None = None) -> None:
+    """Every read of a pose file fails: in this process (open and Parquet replaced) and, with
+    ``tmp``, in every Python process it starts (the map job's segment processes), by an audit
+    hook that a ``sitecustomize`` on their PYTHONPATH installs."""
+    if tmp is not None:
+        site = tmp / "guard-site"
+        site.mkdir(parents=True, exist_ok=True)
+        (site / "sitecustomize.py").write_text(CHILD_GUARD)
+        old = os.environ.get("PYTHONPATH", "")
+        monkeypatch.setenv("PYTHONPATH", os.pathsep.join(p for p in (str(site), old) if p))
     real_open = io.open
 
     def guarded(file: Any, mode: str = "r", *a: Any, **k: Any) -> Any:
@@ -70,13 +98,17 @@ def test_mapping_video_becomes_labels_without_poses(
     video = store / "mapping" / "trip-00.mp4"
     runner = CliRunner()
     with monkeypatch.context() as m:
-        _guard_pose_reads(m)
+        _guard_pose_reads(m, tmp_path)
+        # segments of 60 keyframes: several, so the two cores map them side by side (each in
+        # its own process, guarded too)
         res = runner.invoke(
             main,
             ["map", "--store", "demo", "--store-json", str(store / "store.json"),
-             "--out", str(placement), "--work", str(tmp_path / "work"), str(video)],
+             "--out", str(placement), "--work", str(tmp_path / "work"), "--threads", "2",
+             "--max-segment", "60", str(video)],
         )  # fmt: skip
         assert res.exit_code == 0, res.output + repr(res.exception)
+        assert len(list((tmp_path / "work" / "sfm").iterdir())) >= 2
         summary = json.loads(res.stdout.strip().splitlines()[-1])
         assert summary["placed"] >= 1
         # each piece left for the admin is named with the command that places it, on one line
@@ -123,3 +155,46 @@ def test_map_rejects_a_file_that_is_not_a_video(tmp_path: Path) -> None:
     assert res.exit_code != 0
     assert "notes.mp4" in res.output and "decoded" in res.output
     assert not (tmp_path / "p.json").exists()
+
+
+def test_the_pose_guard_reaches_the_processes_a_job_starts(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The guard above is not blind to the segment processes: a spawned Python that opens a
+    pose file fails, one that opens another file does not."""
+    import subprocess
+    import sys
+
+    (tmp_path / "train_set.txt").write_text("x")
+    (tmp_path / "frame.png").write_text("x")
+    with monkeypatch.context() as m:
+        _guard_pose_reads(m, tmp_path)
+        env = dict(os.environ)
+    code = "import sys; open(sys.argv[1]).read()"
+    bad = subprocess.run([sys.executable, "-c", code, str(tmp_path / "train_set.txt")], env=env,
+                         capture_output=True, text=True)  # fmt: skip
+    good = subprocess.run([sys.executable, "-c", code, str(tmp_path / "frame.png")], env=env,
+                          capture_output=True, text=True)  # fmt: skip
+    assert bad.returncode != 0 and "read a pose file" in bad.stderr
+    assert good.returncode == 0, good.stderr
+
+
+@pytest.mark.slow
+def test_two_cores_map_segments_side_by_side_with_the_same_result(
+    mapping_dir: tuple[Path, Path], tmp_path: Path
+) -> None:
+    """A map job given two cores reconstructs two segments at once (each its own process, one
+    COLMAP thread): the pieces and their placements are exactly those of one core."""
+    from worker.mapping.pipeline import map_runs
+
+    store, _hidden = mapping_dir
+    spec = build_demo_store()
+    video = store / "mapping" / "trip-00.mp4"
+    one = map_runs(spec, [video], tmp_path / "one", max_segment=60, threads=1)
+    two = map_runs(spec, [video], tmp_path / "two", max_segment=60, threads=2)
+    assert len(list((tmp_path / "two" / "sfm").iterdir())) >= 2  # segments to share out
+    for key in ("runs", "unplaced_spans"):
+        assert [{k: v for k, v in r.items() if k != "video"} for r in one[key]] == [
+            {k: v for k, v in r.items() if k != "video"} for r in two[key]
+        ]
+    assert json.dumps(one["pieces"], sort_keys=True) == json.dumps(two["pieces"], sort_keys=True)

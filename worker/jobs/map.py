@@ -42,6 +42,7 @@ def _set_state(url: str, vid: str, state: str, **fields: Any) -> None:
 
 def _map(ctx: JobContext) -> None:
     from worker.mapping.pipeline import map_runs
+    from worker.threads import slot_threads_now
 
     settings, url = ctx.settings, ctx.settings.sqlalchemy_url
     vid = str(ctx.job.payload.get("mapping_video_id", ""))
@@ -62,7 +63,8 @@ def _map(ctx: JobContext) -> None:
             spec,
             [video],
             work,
-            threads=1,
+            # the slot's cores (EGOCART_JOB_THREADS): segments are reconstructed side by side
+            threads=slot_threads_now(),
             progress=lambda stage, f: ctx.progress(1 + 97 * f, stage),
         )
     except ValueError as exc:

@@ -51,22 +51,33 @@ def _stats(e: np.ndarray) -> dict[str, float]:
     }
 
 
-def _map_one(args: tuple[Any, Path, Path]) -> dict[str, Any]:
-    """One run in its own process with one thread: what one worker slot's `map` job does."""
+def _map_one(args: tuple[Any, Path, Path, int, Any]) -> dict[str, Any]:
+    """One run as one worker slot's `map` job does it: on ``threads`` cores; ``setting``: a
+    sweep's (SfM settings, keyframe rule), None for the product's."""
     from worker.mapping.pipeline import map_runs
 
-    spec, video, work = args
-    return map_runs(spec, [video], work / video.stem, threads=1)
+    spec, video, work, threads, setting = args
+    kw = {} if setting is None else {"sfm": setting[0], "keyframes": setting[1]}
+    return map_runs(spec, [video], work / video.stem, threads=threads, **kw)
 
 
-def map_parallel(spec: Any, videos: list[Path], work: Path, workers: int) -> dict[str, Any]:
-    """Map each video as its own job, ``workers`` at a time (longest first), merged in order."""
+def map_parallel(
+    spec: Any,
+    videos: list[Path],
+    work: Path,
+    workers: int,
+    threads: int = 1,
+    setting: Any = None,
+) -> dict[str, Any]:
+    """Map each video as its own job, ``workers`` at a time (longest first) on ``threads`` cores
+    each, merged in order."""
     order = sorted(videos, key=lambda v: -v.stat().st_size)
+    args = [(spec, v, work, threads, setting) for v in order]
     if workers <= 1:
-        docs = {v: _map_one((spec, v, work)) for v in order}
+        docs = {v: _map_one(a) for v, a in zip(order, args, strict=True)}
     else:
         with ProcessPoolExecutor(max_workers=workers) as ex:
-            docs = dict(zip(order, ex.map(_map_one, [(spec, v, work) for v in order]), strict=True))
+            docs = dict(zip(order, ex.map(_map_one, args), strict=True))
     merged: dict[str, Any] = {"version": 1, "store_id": spec.slug, "runs": [], "pieces": []}
     merged["unplaced_spans"] = []
     for v in videos:
@@ -345,7 +356,17 @@ def _sessions_summary(res: dict[str, Any]) -> dict[str, Any]:
 )  # fmt: skip
 @click.option(
     "--workers", default=2, show_default=True,
-    help="With --data: runs mapped at once, one thread each (as that many worker slots would).",
+    help="With --data: runs mapped at once (as that many worker slots would).",
+)  # fmt: skip
+@click.option(
+    "--threads", type=int, default=None,
+    help="Cores per mapping job (default: the usable cores / --workers, as a worker gives each "
+    "slot): its segments are reconstructed that many at once.",
+)  # fmt: skip
+@click.option(
+    "--sfm", "sfm_try", default="",
+    help="SfM settings or keyframe rule instead of the product's: key=value[,key=value], the "
+    "keys of `bench sfm --try`.",
 )  # fmt: skip
 @click.option(
     "--train/--no-train", default=False, show_default=True,
@@ -375,6 +396,8 @@ def bench_onboarding(
     runs: str,
     placement_in: Path | None,
     workers: int,
+    threads: int | None,
+    sfm_try: str,
     train: bool,
     baseline_model: Path | None,
     n_sessions: int,
@@ -393,7 +416,14 @@ def bench_onboarding(
         raise click.UsageError("--train needs --data (a store with held-out sessions)")
     if data is not None and trips:
         raise click.UsageError("give --trip or --data, not both")
+    from worker.mapping.sfm_bench import parse_setting
+    from worker.threads import slot_threads
+
+    threads = threads or slot_threads(workers)
+    setting = parse_setting(f"sfm:{sfm_try}")[1:] if sfm_try else None
     out: dict[str, Any] = {"machine_load_start": round(os.getloadavg()[0], 2)}
+    if sfm_try:
+        out["sfm"] = sfm_try
     with tempfile.TemporaryDirectory(prefix="egocart-bench-onb-") as tmp:
         root = keep or Path(tmp)
         root.mkdir(parents=True, exist_ok=True)
@@ -430,7 +460,7 @@ def bench_onboarding(
                 doc = json.loads(placement_in.read_text())
                 out["placement_reused"] = str(placement_in)
             else:
-                doc = map_parallel(spec, vids, root / "work", workers)
+                doc = map_parallel(spec, vids, root / "work", workers, threads, setting)
                 if keep:  # the mapping's own result, before anything can fail after it
                     (root / "placement.json").write_text(json.dumps(doc))
             truth = mapping_truth(data)  # after mapping: the mapping never sees it
@@ -481,6 +511,7 @@ def bench_onboarding(
                 "share_placed_without_clicks": round(auto / max(1, len(doc["pieces"])), 3),
                 "map_s": round(t_map, 1),
                 "map_workers": workers if data is not None else 1,
+                "map_threads_per_job": threads if data is not None else 1,
                 "map_s_per_100_frames": round(100 * t_map / max(1, out["frames"]), 1),
                 "unplaced_spans": len(doc["unplaced_spans"]),
             }
@@ -496,7 +527,9 @@ def bench_onboarding(
                     doc, spec, data, root, baseline_model, n_sessions, epochs, label_fps, truth
                 )
             )
-            out["map_plus_train_s"] = round(t_map + out["onboarded"]["train_s"], 1)
+            # what the admin waits for: the map jobs, then the accept job (labels + training)
+            onb = out["onboarded"]
+            out["map_plus_train_s"] = round(t_map + onb["labels_s"] + onb["train_s"], 1)
         out["machine_load_end"] = round(os.getloadavg()[0], 2)
     text = json.dumps(out, indent=1)
     click.echo(text)
@@ -521,10 +554,13 @@ def _train_and_compare(
 
     labels = root / "labels"
     labels.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
     res = write_labels(doc, spec, labels, label_fps)
+    labels_s = round(time.perf_counter() - t0, 1)
     cache = root / "cache"
     onb = _train(spec, labels, root / "model-onboarded", epochs, cache)
     onb["labels"] = {k: v for k, v in res.items() if k != "frames_per_zone"}
+    onb["labels_s"] = labels_s  # the accept job writes the labels, then trains
     if baseline_model is None:
         # the same frames with their exact poses: what the labels would be if SfM and placement
         # were perfect (the frames SfM could not place are missing from both)

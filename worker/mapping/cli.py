@@ -66,7 +66,10 @@ def _summary(doc: dict[str, Any]) -> dict[str, Any]:
 )
 @click.option("--work", type=click.Path(path_type=Path, file_okay=False), help="Scratch folder.")
 @click.option("--max-segment", default=150, show_default=True, help="Keyframes per SfM run.")
-@click.option("--threads", default=1, show_default=True)
+@click.option(
+    "--threads", type=int, default=None,
+    help="Cores to use: that many segments are reconstructed at once (default: all usable).",
+)  # fmt: skip
 @click.argument(
     "videos", nargs=-1, required=True, type=click.Path(path_type=Path, dir_okay=False, exists=True)
 )
@@ -76,7 +79,7 @@ def run_cmd(
     out_path: Path,
     work: Path | None,
     max_segment: int,
-    threads: int,
+    threads: int | None,
     videos: tuple[Path, ...],
 ) -> None:
     """Map VIDEO... (each with VIDEO_STEM_depth/ beside it) and write a placement file."""
@@ -87,7 +90,10 @@ def run_cmd(
 
     # no emoji codes: ":X:" in "--pair FRAME:X:Y" would print as a red cross
     console = Console(stderr=True, emoji=False)
+    from worker.threads import usable_cpus
+
     spec = _store(store_id, store_json)
+    threads = threads or usable_cpus()
     os.environ.setdefault("OMP_NUM_THREADS", str(threads))
     with tempfile.TemporaryDirectory(prefix="egocart-map-") as tmp:
         wdir = work or Path(tmp)

@@ -34,7 +34,8 @@ from worker.mapping.placement import (
     scan_points,
     search,
 )
-from worker.mapping.reconstruct import SFM, SfmSettings, _read_depth, reconstruct, segments
+from worker.mapping.reconstruct import SFM, SfmSettings, _read_depth, segments
+from worker.mapping.segments import SegmentJob, SegmentPool
 
 Progress = Callable[[str, float], None]
 ENTRANCE_RADIUS_M = 0.6
@@ -80,8 +81,29 @@ def map_runs(
     sfm: SfmSettings = SFM,
     keyframes: KeyframeRule = KEYFRAMES,
 ) -> dict[str, Any]:
+    """Map ``videos`` (one placement document for all of them). ``threads``: the cores this
+    job may use; that many segments of a run are reconstructed at once, each in its own process
+    on one thread (``worker.mapping.segments``), with the same result as one after the other."""
     cam = cam or Intrinsics(height_m=spec.camera_height_m)
     grids = PlanGrids.for_spec(spec, cam.height_m)
+    with SegmentPool(threads) as pool:
+        return _map_runs(spec, videos, work, cam, grids, max_segment, pool, progress, log, sfm,
+                         keyframes)  # fmt: skip
+
+
+def _map_runs(
+    spec: StoreSpec,
+    videos: list[Path],
+    work: Path,
+    cam: Intrinsics,
+    grids: PlanGrids,
+    max_segment: int,
+    pool: SegmentPool,
+    progress: Progress,
+    log: Callable[[str], None] | None,
+    sfm: SfmSettings,
+    keyframes: KeyframeRule,
+) -> dict[str, Any]:
     runs: list[dict[str, Any]] = []
     pieces_out: list[dict[str, Any]] = []
     unplaced: list[dict[str, Any]] = []
@@ -114,14 +136,21 @@ def map_runs(
             if any(kf.indices[k - 1] < a <= kf.indices[k] for a, _b, _w in kf.bad_spans)
         ]
         segs = segments(kf.indices, breaks, max_segment)
+        sfm_dir = work / "sfm"
+        jobs = [
+            SegmentJob(imgs, fr, sfm_dir / f"{run_id}_{si:02d}", c, depth_dir, sfm)
+            for si, (imgs, fr) in enumerate(
+                ([kf.images[k] for k in seg], [kf.indices[k] for k in seg]) for seg in segs
+            )
+        ]
         run_pieces: list[Piece] = []
-        for si, seg in enumerate(segs):
-            progress("reconstruct", base + (si + 0.5) / len(segs) / n_total)
-            fr = [kf.indices[k] for k in seg]
-            subs = reconstruct(
-                [kf.images[k] for k in seg], fr, work / "sfm" / f"{run_id}_{si:02d}", c,
-                depth_dir, threads=threads, log=log, settings=sfm,
-            )  # fmt: skip
+
+        def seg_done(done: int, n: int, _base: float = base) -> None:
+            progress("reconstruct", _base + done / max(1, n) / n_total)
+
+        progress("reconstruct", base)
+        for job, subs in zip(jobs, pool.run(jobs, log, seg_done), strict=True):
+            fr = job.frames
             covered = np.zeros(len(fr), bool)
             for sub in subs:
                 ps, dropped = check_and_cut(run_id, sub, fps)
