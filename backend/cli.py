@@ -65,6 +65,10 @@ BENCHES: dict[str, tuple[str, str]] = {
         "Mapping seconds per stage (keyframes, SIFT, matching, mapping) for SfM settings vs the "
         "product's, with the pieces' error against ground truth.",
     ),
+    "map-cores": (
+        "worker.mapping.cores_bench:bench_map_cores",
+        "Mapping wall time with the cores shared out as slots x threads per job, same pieces.",
+    ),
     "clicks": (
         "worker.mapping.click_bench:bench_clicks",
         "An admin's clicks on the store page through the API vs the same function in process.",

@@ -56,3 +56,21 @@ def test_keyframes_from_the_first_frames_only(tmp_path: Path) -> None:
     assert whole.n_frames == 60 and first.n_frames == 20
     assert first.indices == [i for i in whole.indices if i < 20]
     assert len(first.indices) >= 5  # 4 px a frame: a keyframe every 3 frames or so
+
+
+def test_keyframes_decoded_ahead_are_those_decoded_in_turns(tmp_path: Path) -> None:
+    """Decoding on a thread ahead of the optical flow picks the same keyframes, dark stretch
+    included, as decoding and flow in turns."""
+    video = tmp_path / "v.avi"
+    w = cv2.VideoWriter(str(video), cv2.VideoWriter_fourcc(*"MJPG"), 10.0, (160, 120))
+    rng = np.random.default_rng(2)
+    base = cv2.GaussianBlur(rng.integers(0, 255, (120, 600, 3), dtype=np.uint8), (5, 5), 0)
+    for i in range(100):
+        frame = np.ascontiguousarray(base[:, 4 * i : 4 * i + 160])
+        w.write(frame // 20 if 40 <= i < 50 else frame)  # a dark stretch
+    w.release()
+    ahead = select_keyframes(video, tmp_path / "ahead", "v")
+    turns = select_keyframes(video, tmp_path / "turns", "v", decode_ahead=False)
+    assert ahead.n_frames == turns.n_frames == 100
+    assert ahead.indices == turns.indices and len(ahead.indices) >= 10
+    assert ahead.bad_spans == turns.bad_spans and ahead.bad_spans

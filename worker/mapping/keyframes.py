@@ -8,11 +8,14 @@ give no keyframes; dark or blurred frames are skipped and reported as spans.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import cv2
 import numpy as np
+
+from worker.video.decode import iter_ahead
 
 
 @dataclass
@@ -48,15 +51,32 @@ class KeyframeRule:
 KEYFRAMES = KeyframeRule()
 
 
+def _frames(
+    cap: cv2.VideoCapture, max_frames: int | None
+) -> Iterator[tuple[int, np.ndarray, np.ndarray, str | None]]:
+    """(index, BGR frame, grey frame, why it is unusable or None) of each decoded frame."""
+    i = -1
+    while max_frames is None or i + 1 < max_frames:
+        ok, frame = cap.read()
+        if not ok:
+            return
+        i += 1
+        gray = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+        yield i, frame, gray, _bad_reason(gray)
+
+
 def select_keyframes(
     video: Path,
     out_dir: Path,
     run_id: str,
     rule: KeyframeRule = KEYFRAMES,
     max_frames: int | None = None,
+    decode_ahead: bool = True,
 ) -> Keyframes:
     """Keyframes of ``video`` (its first ``max_frames`` frames when given) as JPEGs in
-    ``out_dir``, with the dark or blank stretches as bad spans."""
+    ``out_dir``, with the dark or blank stretches as bad spans. ``decode_ahead``: decoding,
+    the grey image and the dark / blank test run on a thread a few frames ahead of the optical
+    flow (OpenCV releases the GIL), with the same frames in the same order."""
     min_flow_px, max_gap, still_flow_px = rule.min_flow_px, rule.max_gap, rule.still_flow_px
     cap = cv2.VideoCapture(str(video))
     if not cap.isOpened():
@@ -69,14 +89,9 @@ def select_keyframes(
     last_i = -1
     bad_start, bad_reason = -1, ""
     i = -1
-    while max_frames is None or i + 1 < max_frames:
-        ok, frame = cap.read()
-        if not ok:
-            break
-        i += 1
-        gray = cv2.cvtColor(frame, cv2.COLOR_BGR2GRAY)
+    frames = _frames(cap, max_frames)
+    for i, frame, gray, reason in iter_ahead(frames, depth=16) if decode_ahead else frames:
         kf.height, kf.width = gray.shape
-        reason = _bad_reason(gray)
         if reason is not None:
             if bad_start < 0:
                 bad_start, bad_reason = i, reason

@@ -9,6 +9,7 @@ own keyframes, and every process runs COLMAP on one thread with the same seed.
 from __future__ import annotations
 
 import multiprocessing as mp
+import os
 from collections.abc import Callable
 from concurrent.futures import FIRST_COMPLETED, Future, ProcessPoolExecutor, wait
 from dataclasses import dataclass
@@ -41,8 +42,18 @@ def _run(job: SegmentJob) -> tuple[list[SubModel], list[str]]:
     return subs, lines
 
 
-def _init_child() -> None:
-    apply_thread_limits(1)
+SEGMENT_THREADS_ENV = "EGOCART_SEGMENT_THREADS"
+
+
+def segment_threads() -> int:
+    """Threads a segment process gives OpenMP, BLAS and OpenCV (COLMAP's own pool stays at one):
+    1 unless EGOCART_SEGMENT_THREADS says otherwise (``egocart bench map-cores`` compares)."""
+    raw = os.environ.get(SEGMENT_THREADS_ENV, "").strip()
+    return int(raw) if raw.isdigit() and int(raw) > 0 else 1
+
+
+def _init_child(threads: int) -> None:
+    apply_thread_limits(threads)
 
 
 class SegmentPool:
@@ -82,13 +93,17 @@ class SegmentPool:
                 if done:
                     done(k + 1, n)
             return out
+        threads = segment_threads()
         if self._ex is None:
             self._ex = ProcessPoolExecutor(
-                self.processes, mp_context=mp.get_context("spawn"), initializer=_init_child
+                self.processes,
+                mp_context=mp.get_context("spawn"),
+                initializer=_init_child,
+                initargs=(threads,),
             )
-        # a spawned process starts with one thread for OpenMP, BLAS and OpenCV (read when they
-        # load, before an initializer could set them): spawn copies the environment on submit
-        with env_set(thread_env(1)):
+        # a spawned process starts with that many threads for OpenMP, BLAS and OpenCV (read when
+        # they load, before an initializer could set them): spawn copies the environment on submit
+        with env_set(thread_env(threads)):
             futures = [self._ex.submit(_run, job) for job in jobs]
         pending: set[Future[tuple[list[SubModel], list[str]]]] = set(futures)
         while pending:

@@ -15,12 +15,13 @@ import queue
 import threading
 from collections.abc import Callable, Iterator
 from pathlib import Path
-from typing import Any
+from typing import Any, TypeVar
 
 import cv2
 import numpy as np
 
 _EPS = 1e-9
+T = TypeVar("T")
 
 
 class DecodeError(ValueError):
@@ -105,9 +106,16 @@ def iter_sampled_ahead(
     Decoding and the caller's work (the backbone) then run side by side instead of in turns, and
     neither waits for the other's threads to meet: beside another busy process, a stage whose
     threads must all be scheduled before it can go on loses more than its share (docs/
-    throughput.md, round 6). OpenCV releases the GIL while it decodes and resizes. An error on
-    the thread (DecodeError included) is raised here, in the caller; a caller that stops early
-    (an exception, a ``break``) stops the thread within one frame."""
+    throughput.md, round 6). OpenCV releases the GIL while it decodes and resizes."""
+    return iter_ahead(
+        ((i, t, f, prepare(f)) for i, t, f in iter_sampled_frames(path, sample_fps)), depth
+    )
+
+
+def iter_ahead(source: Iterator[T], depth: int = 32) -> Iterator[T]:
+    """The items of ``source`` produced on a background thread, up to ``depth`` ahead of the
+    caller. An error on the thread (DecodeError included) is raised here, in the caller; a caller
+    that stops early (an exception, a ``break``) stops the thread within one item."""
     done = object()
     q: queue.Queue[Any] = queue.Queue(maxsize=max(1, depth))
     stop = threading.Event()
@@ -121,16 +129,16 @@ def iter_sampled_ahead(
                 continue
         return False
 
-    def decode() -> None:
+    def produce() -> None:
         try:
-            for i, t, frame in iter_sampled_frames(path, sample_fps):
-                if not put((i, t, frame, prepare(frame))):
+            for item in source:
+                if not put(item):
                     return
             put(done)
         except BaseException as exc:  # handed to the caller, raised there
             put(_Raised(exc))
 
-    th = threading.Thread(target=decode, name="decode-ahead", daemon=True)
+    th = threading.Thread(target=produce, name="decode-ahead", daemon=True)
     th.start()
     try:
         while True:
