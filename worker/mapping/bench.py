@@ -61,6 +61,18 @@ def _map_one(args: tuple[Any, Path, Path, int, Any]) -> dict[str, Any]:
     return map_runs(spec, [video], work / video.stem, threads=threads, **kw)
 
 
+def store_videos(data: Path, runs: str = "") -> list[Path]:
+    """A generated store's ``mapping/<run>.mp4`` videos, only ``runs`` (comma-separated) when
+    given; refused in words when there are none."""
+    vids = sorted((data / "mapping").glob("*.mp4"))
+    if runs:
+        want = {r.strip() for r in runs.split(",") if r.strip()}
+        vids = [v for v in vids if v.stem in want]
+    if not vids:
+        raise click.ClickException(f"no mapping videos in {data / 'mapping'}")
+    return vids
+
+
 def map_parallel(
     spec: Any,
     videos: list[Path],
@@ -449,12 +461,7 @@ def bench_onboarding(
             from worker.sim.truth import mapping_truth
 
             spec = StoreSpec.load(data / "store.json")
-            vids = sorted((data / "mapping").glob("*.mp4"))
-            if runs:
-                want = {r.strip() for r in runs.split(",") if r.strip()}
-                vids = [v for v in vids if v.stem in want]
-            if not vids:
-                raise click.ClickException(f"no mapping videos in {data / 'mapping'}")
+            vids = store_videos(data, runs)
             out["store"] = {"data": str(data), "slug": spec.slug, "runs": [v.stem for v in vids]}
             if placement_in is not None:
                 doc = json.loads(placement_in.read_text())

@@ -53,17 +53,12 @@ def pieces_key(doc: dict[str, Any]) -> str:
 def bench_map_cores(data: Path, runs: str, configs: tuple[str, ...], json_out: Path | None) -> None:
     """Map the same videos with the cores shared out as S slots x T threads, in turns."""
     from backend.domain.spec import StoreSpec
-    from worker.mapping.bench import map_parallel
+    from worker.mapping.bench import map_parallel, store_videos
     from worker.mapping.segments import SEGMENT_THREADS_ENV
     from worker.threads import env_set
 
     spec = StoreSpec.load(data / "store.json")
-    vids = sorted((data / "mapping").glob("*.mp4"))
-    if runs:
-        want = {r.strip() for r in runs.split(",") if r.strip()}
-        vids = [v for v in vids if v.stem in want]
-    if not vids:
-        raise click.ClickException(f"no mapping videos in {data / 'mapping'}")
+    vids = store_videos(data, runs)
     plan = [(c, *parse_config(c)) for c in configs]
     rows: list[dict[str, Any]] = []
     first_key: str | None = None
