@@ -364,7 +364,13 @@ def _sessions_summary(res: dict[str, Any]) -> dict[str, Any]:
 @click.option("--runs", default="", help="With --data: only these run ids (comma-separated).")
 @click.option(
     "--placement", "placement_in", type=click.Path(path_type=Path, dir_okay=False, exists=True),
-    help="With --data: skip mapping and use this placement file (one kept by --keep).",
+    help="With --data: skip mapping and use this placement file (one kept by --keep: "
+    "placement-mapped.json as the map jobs left it, placement.json after the clicks).",
+)  # fmt: skip
+@click.option(
+    "--replace/--no-replace", default=False, show_default=True,
+    help="With --placement: place its pieces again from scratch with today's placement rules "
+    "(the pieces from Structure from Motion stay; the clicks start again).",
 )  # fmt: skip
 @click.option(
     "--workers", default=2, show_default=True,
@@ -407,6 +413,7 @@ def bench_onboarding(
     data: Path | None,
     runs: str,
     placement_in: Path | None,
+    replace: bool,
     workers: int,
     threads: int | None,
     sfm_try: str,
@@ -428,6 +435,8 @@ def bench_onboarding(
         raise click.UsageError("--train needs --data (a store with held-out sessions)")
     if data is not None and trips:
         raise click.UsageError("give --trip or --data, not both")
+    if replace and placement_in is None:
+        raise click.UsageError("--replace needs --placement")
     from worker.mapping.sfm_bench import parse_setting
     from worker.threads import slot_threads
 
@@ -466,10 +475,15 @@ def bench_onboarding(
             if placement_in is not None:
                 doc = json.loads(placement_in.read_text())
                 out["placement_reused"] = str(placement_in)
+                if replace:
+                    from worker.sweeps.chain_placement import replace_doc
+
+                    doc = replace_doc(spec, doc)
+                    out["placement_replaced"] = True
             else:
                 doc = map_parallel(spec, vids, root / "work", workers, threads, setting)
                 if keep:  # the mapping's own result, before anything can fail after it
-                    (root / "placement.json").write_text(json.dumps(doc))
+                    (root / "placement-mapped.json").write_text(json.dumps(doc))
             truth = mapping_truth(data)  # after mapping: the mapping never sees it
         t_map = time.perf_counter() - t0
         # placed by the search (a reused placement also holds the clicks it was given)

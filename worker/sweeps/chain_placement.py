@@ -22,7 +22,14 @@ from typing import Any
 import click
 import numpy as np
 
-from backend.domain.planfit import RULES, PlacementRules, mark_chains, scan_json, scan_of
+from backend.domain.planfit import (
+    RULES,
+    PlacementRules,
+    judge_plan_fit,
+    mark_chains,
+    scan_json,
+    scan_of,
+)
 from backend.domain.spec import StoreSpec
 from worker.mapping.camera import Intrinsics
 from worker.mapping.doc import piece_from_doc, placement_json
@@ -44,7 +51,8 @@ def replace_doc(
     spec: StoreSpec, doc: dict[str, Any], rules: PlacementRules = RULES
 ) -> dict[str, Any]:
     """The document with every piece placed again from scratch with these rules (and its depth
-    scan kept, computed from the run's depth frames unless the document has it already)."""
+    scan kept, computed from the run's depth frames unless the document has it already), each
+    run judged by its plan fit as the map job judges it."""
     out = copy.deepcopy(doc)
     cam = Intrinsics(height_m=spec.camera_height_m)
     grids = PlanGrids.for_spec(spec, cam.height_m)
@@ -64,6 +72,7 @@ def replace_doc(
             d["status"] = "placed" if ok else "needs points"
             d["scan"] = None if scan is None else scan_json(scan)
         mark_chains(ps, rules)
+        judge_plan_fit(run, ps)
     return out
 
 
