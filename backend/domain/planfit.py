@@ -105,6 +105,20 @@ RECHAIN_MIN_PATH_M = 2.0
 # worker/sweeps/plan_fit.py on the egocart tour train-00 (validation): 1.00 on its own plan, 0.68
 # on the crosswise layout's, 0.60 on a random layout's (seed 1); about the middle
 MIN_PLAN_FIT = 0.85
+# An admin's points say where a piece is, not to the degree how it is turned: a click lands a
+# couple of decimetres from where the keyframe was (``CLICK_SIGMA_M``), and over a short piece that
+# turns it by tens of degrees (on make demo's store, 15 pieces of 0.7-2.3 s placed from the
+# bench's 3 clicks of 0.2 m noise were more than 30 deg off in heading). So the plan sets the fine
+# pose of a piece the points placed (``settle_points``): turns within what the points cannot tell
+# (2.5 sigma of the rotation their spread allows, at most ``SETTLE_MAX_TURN_DEG``), shifts within
+# ``SETTLE_SHIFT_M``, keeping the points within ``PlacementRules.points_settle_m`` (mean); the
+# pose taken minimises the plan's cost plus ``SETTLE_RESIDUAL_WEIGHT`` x the points' residual, so
+# where the plan cannot tell (along an aisle) the points decide.
+CLICK_SIGMA_M = 0.25
+SETTLE_MAX_TURN_DEG = 45.0
+SETTLE_SHIFT_M = 0.3
+SETTLE_RESIDUAL_WEIGHT = 0.2
+POINTS_SETTLE_M = 0.4
 
 
 @dataclass(frozen=True)
@@ -124,6 +138,7 @@ class PlacementRules:
     max_gap_sum_s: float = CHAIN_MAX_GAP_SUM_S
     search_conflict_m: float = RECHAIN_SEARCH_CONFLICT_M
     chain_max_cost: float = CHAIN_MAX_COST
+    points_settle_m: float = POINTS_SETTLE_M  # 0: an admin's points place a piece as they fit
 
     def anchors(self, cost: float | None) -> bool:
         """Whether the later pieces of a run may be chained from a placed piece of this cost
@@ -512,6 +527,73 @@ def rescore(d: dict[str, Any], g: PlanGrids) -> None:
         return
     cost, _b, scan_m = score_pose(g, np.asarray(d["xy"], np.float64), scan, pl["R"], pl["t"])
     pl["cost"], pl["scan_m"] = round(cost, 4), round(scan_m, 4)
+
+
+def settle_points(d: dict[str, Any], g: PlanGrids, rules: PlacementRules = RULES) -> None:
+    """Score an admin's placement of a piece on the plan (``rescore``); a placement by points is
+    first settled on the plan: the pose near the points' fit that fits the plan best while the
+    points stay within ``rules.points_settle_m`` of their keyframes (see ``CLICK_SIGMA_M``). The
+    settled placement records its turn and shift from the points' fit (``settled``); one the plan
+    could not better (no such pose keeps to free space with its depth on the shelves) keeps the
+    points' fit, with ``settled`` null."""
+    pl, scan = d.get("placement"), scan_of(d)
+    if (
+        pl is not None
+        and scan is not None
+        and pl.get("method") == "points"
+        and "settled" not in pl
+        and rules.points_settle_m > 0
+    ):
+        pl["settled"] = _settle(piece_from_doc(d), pl, scan, g, rules.points_settle_m)
+    rescore(d, g)
+
+
+def _settle(
+    piece: Piece, pl: dict[str, Any], scan: np.ndarray, g: PlanGrids, max_residual_m: float
+) -> dict[str, float] | None:
+    idx = {int(f): i for i, f in enumerate(piece.frames)}
+    pts = [(idx[int(f)], float(x), float(y)) for f, x, y in pl.get("points", []) if int(f) in idx]
+    if len(pts) < 2:
+        return None
+    A0, t0 = np.asarray(pl["R"], np.float64), np.asarray(pl["t"], np.float64)
+    P = piece.xy[[i for i, _x, _y in pts]]
+    Q = np.array([[x, y] for _i, x, y in pts])
+    c = Q.mean(0)
+    spread = float(np.sqrt(((Q - c) ** 2).sum()))
+    half = min(SETTLE_MAX_TURN_DEG, math.degrees(2.5 * CLICK_SIGMA_M / max(spread, 1e-6)))
+    n_turn = max(1, math.ceil(half))  # about a degree apart, and 0 among them
+    turns = np.radians(np.linspace(-half, half, 2 * n_turn + 1))
+    rr = np.arange(-SETTLE_SHIFT_M, SETTLE_SHIFT_M + 1e-9, CELL_M)
+    dx, dy = (a.ravel() for a in np.meshgrid(rr, rr))
+    Pc, Sc = _sub(piece.xy, 200), _sub(scan, SCAN_KEEP)
+    best: tuple[float, float, int] | None = None  # (objective, turn, shift index)
+    start = None
+    for j, th in enumerate(turns):
+        A = _rot(float(th)) @ A0
+        t = _rot(float(th)) @ (t0 - c) + c  # turned about the points' centre
+        cost = _best_costs(g, Pc @ A.T, Sc @ A.T, t[0] + dx, t[1] + dy, len(dx))
+        off = P @ A.T + t - Q  # (points, 2) before the shift
+        res = np.linalg.norm(off[None, :, :] + np.stack([dx, dy], 1)[:, None, :], axis=2).mean(1)
+        obj = np.where(res <= max_residual_m, cost + SETTLE_RESIDUAL_WEIGHT * res, np.inf)
+        k = int(np.argmin(obj))
+        if best is None or obj[k] < best[0]:
+            best = (float(obj[k]), float(th), k)
+        if j == n_turn:  # no turn: the points' own fit is the pose without a shift
+            k0 = int(np.argmin(dx**2 + dy**2))
+            start = float(obj[k0])
+    assert best is not None
+    _obj, th, k = best
+    A = _rot(th) @ A0
+    t = _rot(th) @ (t0 - c) + c + np.array([dx[k], dy[k]])
+    if start is not None and best[0] >= start - 1e-9:
+        return None  # the points' own fit is the best the plan can tell
+    _cost, blk, scan_m = score_pose(g, piece.xy, scan, A, t)
+    if blk > MAX_BLOCKED or scan_m > MAX_SCAN_M:
+        return None  # the plan cannot tell here either: keep the points' fit
+    pl["R"] = [[float(v) for v in row] for row in A]
+    pl["t"] = [float(v) for v in t]
+    pl["residual_m"] = round(float(np.mean(np.linalg.norm(P @ A.T + t - Q, axis=1))), 4)
+    return {"turn_deg": round(math.degrees(th), 2), "shift_m": round(math.hypot(dx[k], dy[k]), 3)}
 
 
 def rechain_after(

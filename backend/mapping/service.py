@@ -23,7 +23,7 @@ from backend.core.settings import Settings
 from backend.domain.labels import LABEL_FPS, MIN_TRAIN_FRAMES, LabelTally, tally_labels
 from backend.domain.placement import Nudge, misfit, misfit_text, set_points
 from backend.domain.placement import nudge_piece as domain_nudge_piece
-from backend.domain.planfit import PlanGrids, rechain_after, rescore
+from backend.domain.planfit import PlanGrids, rechain_after, settle_points
 from backend.domain.spec import StoreSpec
 from backend.jobs import queue
 from backend.jobs.models import Job
@@ -387,7 +387,7 @@ def after_admin(doc: dict[str, Any], piece_id: str, spec: StoreSpec) -> dict[str
     search again, chained from it, the later pieces of its run (``rechain_after``)."""
     g = plan_grids(spec)
     d = next(d for d in doc["pieces"] if d["id"] == piece_id)
-    rescore(d, g)
+    settle_points(d, g)
     return {**d, "rechained": rechain_after(doc, piece_id, g)}
 
 

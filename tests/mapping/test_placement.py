@@ -476,3 +476,83 @@ def test_a_chained_piece_that_still_fits_the_plan_poorly_waits_for_the_admin(wor
     assert first and ok and cost > CHAIN_MAX_COST and err > 0.7, (ok, cost, err)
     first, ok, cost, _err = place(CHAIN_MAX_COST)  # the product's rule
     assert first and not ok, cost
+
+
+def _heading_error_deg(d: dict[str, Any], luv: np.ndarray, true_uv: np.ndarray) -> float:
+    R = np.asarray(d["placement"]["R"])
+    uv = luv @ R.T
+    a = (uv[:, 0] + 1j * uv[:, 1]) / (true_uv[:, 0] + 1j * true_uv[:, 1])
+    return float(np.degrees(np.abs(np.angle(a))).mean())
+
+
+def test_the_plan_turns_a_short_piece_the_admins_clicks_turned(world) -> None:  # type: ignore[no-untyped-def]
+    """A 1.2 m piece up an aisle, clicked at its ends and middle, each click 0.2 m to one side
+    of the truth (first left, last right, as a hand on a plan does): the clicks' own fit turns the
+    piece by about 20 deg. The plan (the depth on both shelves) turns it back within a few
+    degrees while the clicks stay within their tolerance; exact clicks on a long piece are left
+    where they put it."""
+    from dataclasses import replace
+
+    from backend.domain.placement import set_points
+    from backend.domain.planfit import POINTS_SETTLE_M, RULES, settle_points
+    from worker.mapping.pipeline import piece_doc
+    from worker.sim.store import aisle_centre_x
+
+    spec, planner, grids, rend = world
+    x = aisle_centre_x(4)
+    smp = drive(planner, (x, 6.0), np.pi / 2, [[(x, 7.3)]])
+    truth, lxy, luv, depths = _piece(smp, rend, th=0.8, shift=(3.0, 1.0))
+    frames = np.arange(len(lxy)) * 4
+    piece = Piece("run", frames, lxy, luv, 1.0)
+    doc = {
+        "runs": [{"run_id": "run", "fps": 10.0, "n_frames": int(frames[-1]) + 1}],
+        "pieces": [
+            piece_doc("run.0", piece, 10.0, None, False, scan_points(lxy, luv, depths, CAM))
+        ],
+    }
+    true_uv = np.c_[smp["u"], smp["v"]]
+    idx = [0, len(lxy) // 2, len(lxy) - 1]
+    side = [(-0.2, 0.0), (0.0, 0.0), (0.2, 0.0)]  # across the aisle (it runs along y)
+    pairs = [
+        (int(frames[i]), truth[i][0] + sx, truth[i][1] + sy)
+        for i, (sx, sy) in zip(idx, side, strict=True)
+    ]
+
+    plain = copy.deepcopy(doc)
+    d = set_points(plain, "run.0", pairs, spec)
+    settle_points(d, grids, replace(RULES, points_settle_m=0.0))  # the clicks' fit as it is
+    before = _heading_error_deg(d, luv, true_uv)
+    assert before > 12, before
+    assert d["placement"].get("settled") is None
+
+    d = set_points(doc, "run.0", pairs, spec)
+    settle_points(d, grids)
+    pl = d["placement"]
+    after = _heading_error_deg(d, luv, true_uv)
+    assert after < 4, (before, after, pl["settled"])
+    assert pl["settled"]["turn_deg"] != 0 and pl["residual_m"] <= POINTS_SETTLE_M
+    placed = lxy @ np.asarray(pl["R"]).T + np.asarray(pl["t"])
+    assert np.linalg.norm(placed - truth, axis=1).mean() < 0.15
+    assert pl["cost"] is not None and pl["scan_m"] <= 0.22
+    settle_points(d, grids)  # scoring it again does not move it again
+    assert d["placement"]["R"] == pl["R"] and d["placement"]["t"] == pl["t"]
+
+    # a long piece, clicked exactly: the plan has nothing to add to the points
+    smp = drive(planner, (x, 6.0), np.pi / 2, [[(x, 12.0)]])
+    truth, lxy, luv, depths = _piece(smp, rend, th=-0.5, shift=(0.0, 2.0))
+    frames = np.arange(len(lxy)) * 4
+    long_doc = {
+        "runs": doc["runs"],
+        "pieces": [
+            piece_doc(
+                "run.0", Piece("run", frames, lxy, luv, 1.0), 10.0, None, False,
+                scan_points(lxy, luv, depths, CAM),
+            )
+        ],
+    }  # fmt: skip
+    ends = [(int(frames[i]), *truth[i]) for i in (0, len(lxy) - 1)]
+    d = set_points(long_doc, "run.0", ends, spec)
+    settle_points(d, grids)
+    placed = lxy @ np.asarray(d["placement"]["R"]).T + np.asarray(d["placement"]["t"])
+    assert np.linalg.norm(placed - truth, axis=1).mean() < 0.06
+    assert _heading_error_deg(d, luv, np.c_[smp["u"], smp["v"]]) < 1.0

@@ -132,13 +132,13 @@ def click_stand_in(
     (what an admin who starts with the clearest piece does: the backward walk then places the
     short pieces before it too). ``rules``: a sweep's ``PlacementRules`` for that search (None:
     the product's)."""
-    from backend.domain.planfit import RULES, PlanGrids, rechain_after, rescore
+    from backend.domain.planfit import RULES, PlanGrids, rechain_after, settle_points
     from worker.mapping.doc import set_points
 
     if order not in ("time", "longest"):
         raise ValueError(f"unknown click order {order!r}")
     rng = np.random.default_rng(seed)
-    g = PlanGrids.for_spec(spec) if rechain else None
+    g = PlanGrids.for_spec(spec)
     clicks, again = 0, []
     pieces = sorted(doc["pieces"], key=lambda d: (d["run_id"], int(d["frames"][0])))
     clicked: set[str] = set()
@@ -153,8 +153,8 @@ def click_stand_in(
         clicks += len(pairs)
         if p["status"] != "placed":
             continue  # the points do not fit the piece's path: it stays out of the labels
-        if g is not None:
-            rescore(p, g)
+        settle_points(p, g, rules or RULES)
+        if rechain:
             again += rechain_after(doc, p["id"], g, rules or RULES)
     return clicks, again
 

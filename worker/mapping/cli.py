@@ -154,7 +154,7 @@ def points_cmd(
     --store-json, score it on the plan and search again, chained from it, the later pieces of its
     run (as the store page does)."""
     from backend.domain.placement import misfit, misfit_text
-    from backend.domain.planfit import PlanGrids, rechain_after, rescore
+    from backend.domain.planfit import PlanGrids, rechain_after, settle_points
     from worker.mapping.pipeline import load_doc, set_points
 
     doc = load_doc(placement)
@@ -173,7 +173,7 @@ def points_cmd(
     again: list[str] = []
     if spec is not None:
         g = PlanGrids.for_spec(spec)
-        rescore(d, g)
+        settle_points(d, g)
         again = rechain_after(doc, piece_id, g)
     placement.write_text(json.dumps(doc))
     out = {"piece": piece_id, "residual_m": d["placement"]["residual_m"], "rechained": again}

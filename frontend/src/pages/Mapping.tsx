@@ -295,12 +295,19 @@ export function MappingPage({ id }: { id: string }) {
     setBusy(false);
     if (r.error) setMsg({ error: true, text: errorText(r.error, r.response.status) });
     else {
-      const data = r.data as { placement?: { residual_m?: number }; candidate?: { misfit?: boolean }; message?: string };
+      const data = r.data as {
+        placement?: { residual_m?: number; settled?: { turn_deg: number; shift_m: number } | null };
+        candidate?: { misfit?: boolean };
+        message?: string;
+      };
       if (data.candidate?.misfit) {
         // the piece's own path does not fit the points: nothing was placed or chained
         setMsg({ error: true, text: `Piece ${pieceName(sel)} not placed: ${data.message ?? "the points do not fit its path"}.` });
       } else {
-        setMsg({ error: false, text: `Piece ${pieceName(sel)} placed from your points; residual ${num(data.placement?.residual_m)} m.${rechainedText(r.data, nameOf)}` });
+        // the plan's shelves set the fine pose the points cannot tell (backend.domain.planfit.settle_points)
+        const st = data.placement?.settled;
+        const settled = st ? ` The shelves on the plan turned it ${num(st.turn_deg)}° and moved it ${num(st.shift_m)} m from your points' fit.` : "";
+        setMsg({ error: false, text: `Piece ${pieceName(sel)} placed from your points; residual ${num(data.placement?.residual_m)} m.${settled}${rechainedText(r.data, nameOf)}` });
       }
       reloadDoc();
     }
