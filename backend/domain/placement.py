@@ -81,6 +81,32 @@ def fit_points(piece: Piece, pairs: list[tuple[int, float, float]]) -> Placement
     return Placement(s * R, t, "points", nan, nan, nan, nan, res)
 
 
+def heading_vs_travel_deg(xy: np.ndarray, uv: np.ndarray, chord_m: float = 0.4) -> np.ndarray:
+    """Per keyframe of a path, the angle (deg, 0-180) between the camera's heading and the
+    direction the path moves there: the chord from the keyframes about ``chord_m / 2`` before to
+    ``chord_m / 2`` after it. NaN where the path moves less than that (a stop, a turn on the
+    spot, either end). A cart's camera looks where the cart rolls, in any frame the path is
+    drawn in (a rotation, shift or scale turns both alike), so this needs no placement."""
+    xy = np.asarray(xy, np.float64).reshape(-1, 2)
+    uv = np.asarray(uv, np.float64).reshape(-1, 2)
+    n = len(xy)
+    out = np.full(n, np.nan)
+    if n < 3:
+        return out
+    s = np.r_[0.0, np.cumsum(np.linalg.norm(np.diff(xy, axis=0), axis=1))]
+    lo = np.searchsorted(s, s - chord_m / 2, side="right") - 1
+    hi = np.searchsorted(s, s + chord_m / 2, side="left")
+    ok = (lo >= 0) & (hi < n)
+    i = np.flatnonzero(ok)
+    d = xy[hi[i]] - xy[lo[i]]
+    length = np.linalg.norm(d, axis=1)
+    moving = length >= 0.75 * chord_m  # a bend or a turn on the spot shortens the chord
+    i, d = i[moving], d[moving]
+    a = np.arctan2(uv[i, 1], uv[i, 0]) - np.arctan2(d[:, 1], d[:, 0])
+    out[i] = np.degrees(np.abs(np.angle(np.exp(1j * a))))
+    return out
+
+
 def blocked_share(spec: StoreSpec, xy: np.ndarray) -> float:
     """Share of plan points inside an obstacle of the plan (exact polygons, no margin) or off
     the plan (as the worker's grid counts them: a cart cannot be outside the store)."""

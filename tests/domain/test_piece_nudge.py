@@ -110,3 +110,30 @@ def test_a_piece_with_no_position_cannot_be_nudged() -> None:
         nudge_piece(doc, "run.0", Nudge(dx=1.0))
     with pytest.raises(KeyError):
         nudge_piece(doc, "run.9", Nudge(dx=1.0))
+
+
+def test_a_cameras_heading_is_compared_with_where_its_path_goes() -> None:
+    """A cart rolls where its camera looks: along a bend the angle between heading and travel is
+    near zero in whatever frame the path is drawn (turned, shifted, scaled), a path whose camera
+    looks 57 deg away from where it goes says 57, and a stop says nothing."""
+    from backend.domain.placement import heading_vs_travel_deg
+
+    s = np.linspace(0.0, 6.0, 41)  # 0.15 m apart: 2 m straight, then a bend of radius 4 m
+    ang = np.where(s < 2.0, 0.0, (s - 2.0) / 4.0)
+    xy = np.zeros((len(s), 2))
+    for i in range(1, len(s)):
+        a = ang[i - 1]
+        xy[i] = xy[i - 1] + 0.15 * np.array([np.cos(a), np.sin(a)])
+    uv = np.c_[np.cos(ang), np.sin(ang)]
+    off = heading_vs_travel_deg(xy, uv)
+    assert np.isnan(off[0]) and np.isnan(off[-1])
+    assert np.nanmax(off) < 5.0, np.nanmax(off)
+    th = 2.0
+    R = 3.0 * np.array([[np.cos(th), -np.sin(th)], [np.sin(th), np.cos(th)]])
+    turned = heading_vs_travel_deg(xy @ R.T + 7.0, uv @ (R / 3.0).T, chord_m=1.2)
+    assert np.nanmax(turned) < 5.0
+    a = np.radians(57.0)
+    away = uv @ np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]]).T
+    assert abs(float(np.nanmedian(heading_vs_travel_deg(xy, away))) - 57.0) < 3.0
+    still = heading_vs_travel_deg(np.zeros((10, 2)), np.tile([1.0, 0.0], (10, 1)))
+    assert np.isnan(still).all()

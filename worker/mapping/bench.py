@@ -230,6 +230,8 @@ def score_labels(doc: dict[str, Any], truth: dict[str, dict[str, np.ndarray]]) -
             "frames": n_all,
             "pos_err_m": _stats(e),
             "heading_err_deg": _stats(h),
+            # labelled frames more than 30 deg off in heading: a wrong piece, not noise
+            "heading_off_30_pct": round(100 * float(np.mean(h > 30)), 2) if len(h) else None,
             "misplaced_pieces": misplaced,
         }
     )

@@ -248,7 +248,8 @@ def main(
         add_scans(doc, spec)
         stores.append((doc, spec, mapping_truth(d)))
     print(
-        "setting | pieces  by search  misplaced  clicks  rechained | labelled | pos mean/p90/max per store"
+        "setting | pieces  by search  misplaced  clicks  rechained | labelled | pos mean/p90/max per"
+        " store | heading"
     )
     rows = []
     lineage: list[dict[str, Any]] = []
@@ -271,6 +272,11 @@ def main(
             + "  ".join(
                 f"{e.get('mean', float('nan')):.3f}/{e.get('p90', 0):.2f}/{e.get('max', 0):.2f}"
                 for e in tot["errors"]
+            )
+            + " | heading mean/p90, % > 30 deg: "
+            + "  ".join(
+                f"{h.get('mean', float('nan')):.2f}/{h.get('p90', 0):.2f}, {h.get('off_30_pct')}"
+                for h in tot.get("headings", [])
             )
             + f"  ({tot['seconds']} s) misplaced: {', '.join(tot['misplaced_ids']) or '-'}"
             + f" | longest first: {tot['longest_clicks']} clicks, misplaced:"

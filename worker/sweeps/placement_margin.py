@@ -89,6 +89,9 @@ def add_scores(
     tot["misplaced_ids"] += [m["piece"] for m in sc["misplaced_pieces"]]
     tot["errors"].append(sc["pos_err_m"])
     tot["labelled"].append(sc["labelled_frac"])
+    tot.setdefault("headings", []).append(
+        {**sc["heading_err_deg"], "off_30_pct": sc["heading_off_30_pct"]}
+    )
 
 
 @click.command()
