@@ -42,6 +42,10 @@ BENCHES: dict[str, tuple[str, str]] = {
         "worker.localize.bench:bench_backbone",
         "Feature extractor frames/s: fused forward vs the package's own.",
     ),
+    "features": (
+        "worker.train.bench:bench_features",
+        "Training's feature pass: frame loader alone, backbone alone, both as the trainer runs them.",
+    ),
     "analytics": ("backend.analytics.bench:bench_analytics", "Analytics latency vs pandas."),
     "load": ("backend.loadtest.bench:bench_load", "Concurrent dashboard users and uploads."),
     "first-paint": (

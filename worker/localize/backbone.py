@@ -152,11 +152,16 @@ def preprocess(
     batch = np.empty((len(frames), h, w, 3), np.uint8)
     for i, f in enumerate(frames):
         if f.shape[0] != h or f.shape[1] != w:
-            f = cv2.resize(f, (w, h), interpolation=cv2.INTER_AREA)
-        batch[i] = f[:, :, ::-1]
-    t = torch.from_numpy(batch).permute(0, 3, 1, 2).float()
-    t = (t - _MEAN) / _STD
-    return t.contiguous(memory_format=torch.channels_last)
+            cv2.resize(f, (w, h), dst=batch[i], interpolation=cv2.INTER_AREA)
+        else:
+            batch[i] = f
+    # (x - mean) / std of the RGB channels into one NHWC float32 array, which as NCHW is the
+    # channels-last layout the backbone takes: no copy per step (a third of the training loader's
+    # time went to torch temporaries here)
+    out = np.empty(batch.shape, np.float32)
+    np.subtract(batch[..., ::-1], np.float32(_MEAN), out=out, dtype=np.float32)
+    out /= np.float32(_STD)
+    return torch.from_numpy(out).permute(0, 3, 1, 2)
 
 
 def embed(

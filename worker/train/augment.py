@@ -9,24 +9,32 @@ import numpy as np
 def augment(img: np.ndarray, rng: np.random.Generator) -> np.ndarray:
     """Colour, lighting, blur, noise, a small crop and occluding blobs; BGR uint8 in and out."""
     h, w = img.shape[:2]
+    # In place on one float32 image throughout: the same values as the plain expressions in the
+    # comments, without a new 0.9 MB array per step (the training's frame loader runs this twice
+    # per labelled frame beside the backbone).
     out = img.astype(np.float32)
     # Lighting: global gain and offset, per-channel tint, gamma, and a smooth gradient (lamps).
-    out = out * rng.uniform(0.55, 1.45) + rng.uniform(-30, 30)
+    out *= rng.uniform(0.55, 1.45)  # out = out * gain + offset
+    out += rng.uniform(-30, 30)
     out *= rng.uniform(0.85, 1.15, size=3)[None, None, :]
     if rng.random() < 0.5:
         gx = np.linspace(-1, 1, w)[None, :, None] * rng.uniform(-0.35, 0.35)
         gy = np.linspace(-1, 1, h)[:, None, None] * rng.uniform(-0.35, 0.35)
         out *= 1.0 + gx + gy
-    out = np.clip(out, 0, 255)
-    out /= 255.0  # gamma, in place (the same float32 values as 255 * (out / 255) ** g)
+    np.clip(out, 0, 255, out=out)
+    out /= 255.0  # gamma (255 * (out / 255) ** g)
     np.power(out, np.float32(rng.uniform(0.7, 1.4)), out=out)
     out *= 255.0
     if rng.random() < 0.3:
-        # Desaturate part-way.
-        grey = out.mean(axis=2, keepdims=True, dtype=np.float32)
+        # Desaturate part-way: out = a * out + (1 - a) * mean over the channels
+        grey = out[:, :, 0] + out[:, :, 1]
+        grey += out[:, :, 2]
+        grey /= np.float32(3.0)
         a = rng.uniform(0.3, 1.0)
-        out = a * out + (1 - a) * grey
-    res: np.ndarray = np.clip(out, 0, 255).astype(np.uint8)
+        out *= a
+        grey *= 1 - a
+        out += grey[:, :, None]
+    res: np.ndarray = np.clip(out, 0, 255, out=out).astype(np.uint8)
     # Small crop (<= 8% per side) resized back: the view shifts by well under the pose error.
     if rng.random() < 0.6:
         cx = int(rng.uniform(0, 0.08) * w)

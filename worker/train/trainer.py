@@ -122,6 +122,23 @@ def validation_blocks(frames: FrameSet, va: np.ndarray, block: int) -> np.ndarra
     return (pos_in_run // block + frames.run * 7919)[va]
 
 
+def load_batch(
+    frames: FrameSet,
+    start: int,
+    batch_size: int,
+    copies: int,
+    input_hw: tuple[int, int],
+    rng: np.random.Generator,
+) -> tuple[int, torch.Tensor]:
+    """The frames ``start`` to ``start + batch_size`` read, each followed by ``copies`` augmented
+    copies, preprocessed for the backbone: (frames in it, the batch, clean ones first)."""
+    imgs = [frames.image(i) for i in range(start, min(len(frames), start + batch_size))]
+    batch = list(imgs)
+    for img in imgs:
+        batch += [augment(img, rng) for _ in range(copies)]
+    return len(imgs), preprocess(batch, input_hw)
+
+
 def extract_features(
     extractor: FeatureExtractor,
     frames: FrameSet,
@@ -137,11 +154,7 @@ def extract_features(
     aug = np.empty((n * copies, FEATURE_DIM), np.float16)
 
     def load(s: int) -> tuple[int, torch.Tensor]:
-        imgs = [frames.image(i) for i in range(s, min(n, s + batch_size))]
-        batch = list(imgs)
-        for img in imgs:
-            batch += [augment(img, rng) for _ in range(copies)]
-        return len(imgs), preprocess(batch, input_hw)
+        return load_batch(frames, s, batch_size, copies, input_hw, rng)
 
     # The next batch is read, augmented and preprocessed on a thread (JPEG decoding and most of
     # numpy/OpenCV release the GIL) while the backbone runs on this one. Batches are prepared in
