@@ -33,8 +33,7 @@ def slot_threads(concurrency: int, cpus: int | None = None) -> int:
 
 def slot_threads_now() -> int:
     """The threads this job process was given (EGOCART_JOB_THREADS), else the usable cores."""
-    raw = os.environ.get(ENV_KEY, "").strip()
-    return int(raw) if raw.isdigit() and int(raw) > 0 else usable_cpus()
+    return slot_threads(1)
 
 
 def thread_env(threads: int) -> dict[str, str]:
