@@ -51,6 +51,9 @@ class TrainConfig:
     val_block: int = 30  # frames per validation block (10 s at 3 fps)
     val_every: int = 8  # every 8th block of each run is held out for calibration
     seed: int = 0
+    # the heads' own seed (initialisation, projection, batch order); None: ``seed``. The
+    # features' augmentations keep ``seed``, so a sweep over this reuses the cached features
+    head_seed: int | None = None
     cache_dir: Path | None = None  # frozen-backbone features are cached here across runs
 
 
@@ -191,7 +194,8 @@ def fit_heads(
     progress: Progress,
 ) -> PoseModel:
     """Heads trained with NPP loss (learned s_p, s_o) plus zone cross-entropy."""
-    torch.manual_seed(cfg.seed)
+    seed = cfg.seed if cfg.head_seed is None else cfg.head_seed
+    torch.manual_seed(seed)
     pos_mean = xy.mean(0)
     pos_scale = float(max(xy.std(0).max(), 1e-3))
     x = torch.from_numpy(np.asarray(feats, np.float32))
@@ -199,7 +203,7 @@ def fit_heads(
     o = torch.from_numpy(uv.astype(np.float32))
     z = torch.from_numpy(zone.astype(np.int64))
     head = PoseZoneHead(x.shape[1], n_zones, cfg.hidden, proj_dim=cfg.proj_dim)
-    head.fit_projection(x, cfg.seed)
+    head.fit_projection(x, seed)
     # Project once: the heads then train on proj_dim-wide inputs, 20x cheaper than raw features.
     with torch.no_grad():
         xp = head.project(x)
@@ -208,7 +212,7 @@ def fit_heads(
     epochs = heads_epochs(len(xp), cfg)
     steps = epochs * per_epoch
     sched = torch.optim.lr_scheduler.OneCycleLR(opt, max_lr=cfg.lr, total_steps=max(1, steps))
-    gen = torch.Generator().manual_seed(cfg.seed)
+    gen = torch.Generator().manual_seed(seed)
     head.train()
     for ep in range(epochs):
         perm = torch.randperm(len(xp), generator=gen)
