@@ -35,6 +35,7 @@ from backend.domain.placement import (
     POINTS_MAX_RESIDUAL_M,
     Piece,
     Placement,
+    blocked_share,
     misfit,
     piece_from_doc,
     placement_json,
@@ -529,13 +530,20 @@ def rescore(d: dict[str, Any], g: PlanGrids) -> None:
     pl["cost"], pl["scan_m"] = round(cost, 4), round(scan_m, 4)
 
 
-def settle_points(d: dict[str, Any], g: PlanGrids, rules: PlacementRules = RULES) -> None:
+def settle_points(
+    d: dict[str, Any],
+    g: PlanGrids,
+    rules: PlacementRules = RULES,
+    *,
+    spec: StoreSpec | None = None,
+) -> None:
     """Score an admin's placement of a piece on the plan (``rescore``); a placement by points is
     first settled on the plan: the pose near the points' fit that fits the plan best while the
     points stay within ``rules.points_settle_m`` of their keyframes (see ``CLICK_SIGMA_M``). The
     settled placement records its turn and shift from the points' fit (``settled``); one the plan
     could not better (no such pose keeps to free space with its depth on the shelves) keeps the
-    points' fit, with ``settled`` null."""
+    points' fit, with ``settled`` null. With ``spec``, a settled placement's share of keyframes
+    inside the plan's obstacles is taken again (``blocked_share``, as ``set_points`` took it)."""
     pl, scan = d.get("placement"), scan_of(d)
     if (
         pl is not None
@@ -544,7 +552,11 @@ def settle_points(d: dict[str, Any], g: PlanGrids, rules: PlacementRules = RULES
         and "settled" not in pl
         and rules.points_settle_m > 0
     ):
-        pl["settled"] = _settle(piece_from_doc(d), pl, scan, g, rules.points_settle_m)
+        piece = piece_from_doc(d)
+        pl["settled"] = _settle(piece, pl, scan, g, rules.points_settle_m)
+        if pl["settled"] is not None and spec is not None:
+            placed = piece.xy @ np.asarray(pl["R"]).T + np.asarray(pl["t"])
+            pl["blocked_frac"] = round(blocked_share(spec, placed), 4)
     rescore(d, g)
 
 

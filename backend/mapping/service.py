@@ -387,7 +387,7 @@ def after_admin(doc: dict[str, Any], piece_id: str, spec: StoreSpec) -> dict[str
     search again, chained from it, the later pieces of its run (``rechain_after``)."""
     g = plan_grids(spec)
     d = next(d for d in doc["pieces"] if d["id"] == piece_id)
-    settle_points(d, g)
+    settle_points(d, g, spec=spec)
     return {**d, "rechained": rechain_after(doc, piece_id, g)}
 
 

@@ -526,14 +526,14 @@ def test_the_plan_turns_a_short_piece_the_admins_clicks_turned(world) -> None:  
     assert d["placement"].get("settled") is None
 
     d = set_points(doc, "run.0", pairs, spec)
-    settle_points(d, grids)
+    settle_points(d, grids, spec=spec)
     pl = d["placement"]
     after = _heading_error_deg(d, luv, true_uv)
     assert after < 4, (before, after, pl["settled"])
     assert pl["settled"]["turn_deg"] != 0 and pl["residual_m"] <= POINTS_SETTLE_M
     placed = lxy @ np.asarray(pl["R"]).T + np.asarray(pl["t"])
     assert np.linalg.norm(placed - truth, axis=1).mean() < 0.15
-    assert pl["cost"] is not None and pl["scan_m"] <= 0.22
+    assert pl["cost"] is not None and pl["scan_m"] <= 0.22 and pl["blocked_frac"] == 0
     settle_points(d, grids)  # scoring it again does not move it again
     assert d["placement"]["R"] == pl["R"] and d["placement"]["t"] == pl["t"]
 

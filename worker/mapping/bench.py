@@ -153,7 +153,7 @@ def click_stand_in(
         clicks += len(pairs)
         if p["status"] != "placed":
             continue  # the points do not fit the piece's path: it stays out of the labels
-        settle_points(p, g, rules or RULES)
+        settle_points(p, g, rules or RULES, spec=spec)
         if rechain:
             again += rechain_after(doc, p["id"], g, rules or RULES)
     return clicks, again

@@ -173,7 +173,7 @@ def points_cmd(
     again: list[str] = []
     if spec is not None:
         g = PlanGrids.for_spec(spec)
-        settle_points(d, g)
+        settle_points(d, g, spec=spec)
         again = rechain_after(doc, piece_id, g)
     placement.write_text(json.dumps(doc))
     out = {"piece": piece_id, "residual_m": d["placement"]["residual_m"], "rechained": again}
