@@ -5,7 +5,8 @@ many labelled frames it would give and refuses an accept that could not train a 
 A pose for every video frame: within a piece, poses between keyframes are interpolated by frame
 index (position linearly, heading along the shorter arc). Between two placed pieces of the same
 run a gap of at most ``MAX_GAP_S`` (a stop or a turn on the spot, where SfM usually breaks) is
-bridged the same way; longer gaps and unplaced pieces stay unlabelled. Frames are then sampled at
+bridged the same way; longer gaps and unplaced pieces stay unlabelled. Keyframes where a piece's
+path moves against its camera's heading are left out first (``trusted_keyframes``). Frames are then sampled at
 ``LABEL_FPS`` and those outside every zone of the store's zone map are dropped.
 """
 
@@ -16,11 +17,14 @@ from typing import Any
 
 import numpy as np
 
-from backend.domain.placement import piece_from_doc
+from backend.domain.placement import heading_vs_travel_deg, piece_from_doc
 from backend.domain.spec import StoreSpec
 from backend.domain.zones import zone_of
 
 MAX_GAP_S = 4.0
+# a keyframe whose path moves more than this away from where its camera looks labels nothing
+# (``trusted_keyframes``)
+MAX_BACKWARD_DEG = 90.0
 # labels are sampled from the 10 fps mapping video at this rate (what `accept` writes)
 LABEL_FPS = 3.0
 # fewer labelled frames than this and training refuses (worker.train.trainer)
@@ -36,6 +40,24 @@ def _run_frame_count(doc: dict[str, Any], run: dict[str, Any]) -> int:
     return int(max(last)) + 1 if last else 0
 
 
+def trusted_keyframes(xy: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """Which keyframes of a piece may label frames: not those where its path moves against the
+    camera's heading (``backend.domain.placement.heading_vs_travel_deg`` over
+    ``MAX_BACKWARD_DEG``). A cart rolls where its camera looks; SfM's path does not always: on
+    `make demo`'s store the last keyframes of a 12 s piece went 1 m back down the aisle while the
+    camera kept looking up it, and four labels from there taught the model that the aisle's end
+    was a metre short, in the zone before it (a held-out session then lost 10 s to that zone).
+    The keyframes at either end, where the path's direction is not known, go with the nearest
+    keyframe where it is. Frames between the keyframes left are interpolated as within a piece."""
+    off = heading_vs_travel_deg(xy, uv)
+    bad = off > MAX_BACKWARD_DEG  # NaN (not moving) is not
+    known = np.flatnonzero(np.isfinite(off))
+    if len(known):
+        bad[: known[0]] = bad[known[0]]
+        bad[known[-1] + 1 :] = bad[known[-1]]
+    return ~bad
+
+
 def frame_poses(doc: dict[str, Any], run_id: str) -> dict[str, np.ndarray]:
     """x, y, u, v and `valid` for every video frame of one run."""
     run = next(r for r in doc["runs"] if r["run_id"] == run_id)
@@ -47,10 +69,13 @@ def frame_poses(doc: dict[str, Any], run_id: str) -> dict[str, np.ndarray]:
         if d["run_id"] != run_id or d.get("placement") is None:
             continue
         p = piece_from_doc(d)
+        keep = trusted_keyframes(p.xy, p.uv)
+        if keep.sum() < 2:
+            continue
         R, t = np.asarray(d["placement"]["R"]), np.asarray(d["placement"]["t"])
-        xy = p.xy @ R.T + t
-        uv = p.uv @ R.T
-        kf_f.append(p.frames)
+        xy = p.xy[keep] @ R.T + t
+        uv = p.uv[keep] @ R.T
+        kf_f.append(p.frames[keep])
         kf_xy.append(xy)
         kf_th.append(np.unwrap(np.arctan2(uv[:, 1], uv[:, 0])))
     out = {k: np.full(n, np.nan) for k in ("x", "y", "u", "v")}

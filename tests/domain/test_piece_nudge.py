@@ -137,3 +137,41 @@ def test_a_cameras_heading_is_compared_with_where_its_path_goes() -> None:
     assert abs(float(np.nanmedian(heading_vs_travel_deg(xy, away))) - 57.0) < 3.0
     still = heading_vs_travel_deg(np.zeros((10, 2)), np.tile([1.0, 0.0], (10, 1)))
     assert np.isnan(still).all()
+
+
+def test_keyframes_whose_path_runs_against_the_camera_label_nothing() -> None:
+    """SfM's last keyframes of a piece up an aisle run a metre back down it while the camera
+    still looks up the aisle (seen on make demo's store). Those keyframes label nothing: the
+    frames there are bridged from the keyframes before to the next piece, where the cart really
+    was. A piece that stands still keeps its keyframes."""
+    from backend.domain.labels import frame_poses, trusted_keyframes
+
+    f = np.arange(0, 100, 4)  # 25 keyframes, 0.4 s apart at 10 fps, 0.2 m apart: 0.5 m/s
+    y = 0.2 * np.arange(len(f))
+    y[-4:] = y[-5] - 0.25 * np.arange(1, 5)  # the tail runs back 1 m
+    up = np.tile([0.0, 1.0], (len(f), 1))
+    a = {"xy": np.c_[np.zeros(len(f)), y], "uv": up}
+    keep = trusted_keyframes(a["xy"], a["uv"])
+    assert keep[:19].all() and not keep[-4:].any(), keep
+    f2 = np.arange(104, 160, 4)
+    b_y = 0.2 * np.arange(len(f2)) + 0.05 * 104
+    eye = [[1.0, 0.0], [0.0, 1.0]]
+
+    def piece(pid: str, frames: np.ndarray, xy: np.ndarray) -> dict[str, Any]:
+        return {
+            "id": pid, "run_id": "r", "frames": frames.tolist(), "xy": xy.tolist(),
+            "uv": np.tile([0.0, 1.0], (len(frames), 1)).tolist(), "scale": 1.0,
+            "placement": {"R": eye, "t": [0.0, 0.0]},
+        }  # fmt: skip
+
+    doc = {
+        "runs": [{"run_id": "r", "fps": 10.0, "n_frames": 160}],
+        "pieces": [piece("r.0", f, a["xy"]), piece("r.1", f2, np.c_[np.zeros(len(f2)), b_y])],
+    }
+    fp = frame_poses(doc, "r")
+    truth_y = 0.05 * np.arange(157)  # where the cart was, up to the last keyframe
+    assert fp["valid"][:157].all()
+    err = np.abs(fp["y"][:157] - truth_y)
+    assert err.max() < 0.05, err.max()
+    still = np.zeros((10, 2))
+    assert trusted_keyframes(still, np.tile([0.0, 1.0], (10, 1))).all()
