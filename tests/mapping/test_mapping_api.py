@@ -10,12 +10,14 @@ import sys
 import zipfile
 from pathlib import Path
 
+import numpy as np
 import pytest
 from fastapi.testclient import TestClient
 
 from backend.api.main import create_app
 from backend.core.settings import Settings
 from backend.db.session import session_scope
+from backend.domain.planfit import POINTS_SETTLE_M
 from backend.stores.service import upsert_store
 from backend.stores.spec import StoreSpec
 from tests.conftest import settings_env
@@ -120,12 +122,21 @@ def test_admin_maps_a_store_from_its_video(
         json={"pairs": [[f0, x0 + 0.3, y0], [f1, x1 + 0.3, y1]]},
     )
     assert r.status_code == 200, r.text
-    assert r.json()["placement"]["method"] == "points"
-    assert r.json()["placement"]["residual_m"] < 0.2
+    pl = r.json()["placement"]
+    assert pl["method"] == "points"
+    # the plan settles the piece within the points' tolerance (0.3 m is within a click's error,
+    # so the shelves may take it back) and the answer says by how much
+    assert "settled" in pl and pl["residual_m"] <= POINTS_SETTLE_M
+    if pl["settled"] is None:
+        assert pl["residual_m"] < 0.2
+    else:
+        assert pl["settled"]["shift_m"] > 0 or pl["settled"]["turn_deg"] != 0
     moved = next(
         q for q in client.get("/api/stores/demo/mapping").json()["pieces"] if q["id"] == p["id"]
     )
-    assert moved["path"][0][0] == pytest.approx(x0 + 0.3, abs=0.2)
+    first = np.hypot(moved["path"][0][0] - (x0 + 0.3), moved["path"][0][1] - y0)
+    last = np.hypot(moved["path"][-1][0] - (x1 + 0.3), moved["path"][-1][1] - y1)
+    assert (first + last) / 2 == pytest.approx(pl["residual_m"], abs=0.02)
     r = client.post(
         f"/api/stores/demo/mapping/pieces/{p['id']}/points", json={"pairs": [[f0, 1, 1], [f1]]}
     )
