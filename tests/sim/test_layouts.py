@@ -245,7 +245,7 @@ def test_the_onboarding_bench_scores_labels_against_that_truth(
     """The bench's scoring on a placement whose first piece is the true path (seen in a turned
     frame and turned back) and whose second is 3 m off: the first scores zero error and trains the
     same labels as the exact poses, the second is listed as misplaced."""
-    from worker.mapping.bench import exact_labels, score_labels
+    from worker.mapping.bench import exact_labels, piece_true_error, score_labels
     from worker.mapping.labels import write_labels
     from worker.sim.truth import mapping_truth
 
@@ -274,6 +274,9 @@ def test_the_onboarding_bench_scores_labels_against_that_truth(
     doc = {"version": 1, "store_id": spec.slug, "runs": [run], "pieces": pieces,
            "unplaced_spans": []}  # fmt: skip
 
+    # the sweeps' per-piece error: the turned-back true path is exact, the shifted one 3 m off
+    assert piece_true_error(pieces[0], truth) == pytest.approx((0.0, 0.0), abs=1e-6)
+    assert piece_true_error(pieces[1], truth) == pytest.approx((3.0, 0.0), abs=1e-6)
     sc = score_labels(doc, truth)
     assert [m["piece"] for m in sc["misplaced_pieces"]] == [f"{rid}.1"]
     assert sc["misplaced_pieces"][0]["median_err_m"] == pytest.approx(3.0, abs=0.01)

@@ -180,10 +180,26 @@ def add_scans(doc: dict[str, Any], spec: Any) -> int:
     return n
 
 
+def piece_true_error(
+    d: dict[str, Any], truth: dict[str, dict[str, np.ndarray]]
+) -> tuple[float, float]:
+    """A placed piece's true error as placed: the median over its keyframes of the position
+    error (m) and of the heading error (deg) against the hidden ground truth of its run."""
+    from worker.mapping.doc import piece_from_doc
+
+    p = piece_from_doc(d)
+    R, t = np.asarray(d["placement"]["R"]), np.asarray(d["placement"]["t"])
+    W, U = p.xy @ R.T + t, p.uv @ R.T
+    g = truth[d["run_id"]]
+    f = np.minimum(p.frames, len(g["x"]) - 1)
+    a = (U[:, 0] + 1j * U[:, 1]) / (g["u"][f] + 1j * g["v"][f])
+    pos = float(np.median(np.hypot(W[:, 0] - g["x"][f], W[:, 1] - g["y"][f])))
+    return pos, float(np.median(np.degrees(np.abs(np.angle(a)))))
+
+
 def score_labels(doc: dict[str, Any], truth: dict[str, dict[str, np.ndarray]]) -> dict[str, Any]:
     """Label error of every labelled video frame against the ground truth, per run and overall;
     pieces placed more than ``WRONG_PLACE_M`` off (median) are listed as misplaced."""
-    from worker.mapping.doc import piece_from_doc
     from worker.mapping.labels import frame_poses
 
     out: dict[str, Any] = {"trips": {}}
@@ -211,12 +227,7 @@ def score_labels(doc: dict[str, Any], truth: dict[str, dict[str, np.ndarray]]) -
     for d in doc["pieces"]:
         if d.get("placement") is None:
             continue
-        p = piece_from_doc(d)
-        R, t = np.asarray(d["placement"]["R"]), np.asarray(d["placement"]["t"])
-        W = p.xy @ R.T + t
-        g = truth[d["run_id"]]
-        f = np.minimum(p.frames, len(g["x"]) - 1)
-        med = float(np.median(np.hypot(W[:, 0] - g["x"][f], W[:, 1] - g["y"][f])))
+        med = piece_true_error(d, truth)[0]
         if med > WRONG_PLACE_M:
             misplaced.append(
                 {"piece": d["id"], "span_s": d["span_s"], "median_err_m": round(med, 2),

@@ -151,17 +151,11 @@ def lineage_rows(doc: dict[str, Any], truth: dict[str, dict[str, Any]]) -> list[
     import numpy as np
 
     from backend.domain.planfit import CHAIN_SPEED_MPS
+    from worker.mapping.bench import piece_true_error
     from worker.mapping.doc import piece_from_doc
 
     fps = {r["run_id"]: float(r["fps"]) for r in doc["runs"]}
     by_id = {d["id"]: d for d in doc["pieces"]}
-
-    def err(d: dict[str, Any]) -> float:
-        p, pl = piece_from_doc(d), d["placement"]
-        W = p.xy @ np.asarray(pl["R"]).T + np.asarray(pl["t"])
-        g = truth[d["run_id"]]
-        f = np.minimum(p.frames, len(g["x"]) - 1)
-        return float(np.median(np.hypot(W[:, 0] - g["x"][f], W[:, 1] - g["y"][f])))
 
     def shape(d: dict[str, Any]) -> float:
         """Mean residual of the piece's best rigid fit to its true path: above a few
@@ -182,7 +176,7 @@ def lineage_rows(doc: dict[str, Any], truth: dict[str, dict[str, Any]]) -> list[
             rows[d["id"]] = {
                 "piece": d["id"], "keyframes": len(d["frames"]), "span_s": d["span_s"],
                 "method": pl.get("method"), "cost": pl.get("cost"), "margin": pl.get("margin"),
-                "residual_m": pl.get("residual_m"), "err_m": round(err(d), 2),
+                "residual_m": pl.get("residual_m"), "err_m": round(piece_true_error(d, truth)[0], 2),
                 "shape_m": round(shape(d), 2),
             }  # fmt: skip
 

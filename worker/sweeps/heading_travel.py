@@ -27,6 +27,7 @@ import click
 import numpy as np
 
 from backend.domain.placement import heading_vs_travel_deg, piece_from_doc
+from worker.mapping.bench import piece_true_error
 
 THRESHOLDS = (20.0, 30.0, 45.0, 60.0)
 
@@ -39,8 +40,6 @@ def piece_rows(
         p = piece_from_doc(d)
         off = heading_vs_travel_deg(p.xy, p.uv)
         moving = np.isfinite(off)
-        g = truth[d["run_id"]]
-        f = np.minimum(p.frames, len(g["x"]) - 1)
         row: dict[str, Any] = {
             "piece": d["id"],
             "keyframes": len(p.frames),
@@ -54,15 +53,9 @@ def piece_rows(
             "method": (d.get("placement") or {}).get("method"),
         }
         if d.get("placement") is not None:
-            R, t = np.asarray(d["placement"]["R"]), np.asarray(d["placement"]["t"])
-            W, U = p.xy @ R.T + t, p.uv @ R.T
-            a = (U[:, 0] + 1j * U[:, 1]) / (g["u"][f] + 1j * g["v"][f])
-            row["true_heading_err_deg"] = round(
-                float(np.median(np.degrees(np.abs(np.angle(a))))), 1
-            )
-            row["true_pos_err_m"] = round(
-                float(np.median(np.hypot(W[:, 0] - g["x"][f], W[:, 1] - g["y"][f]))), 2
-            )
+            pos_m, heading_deg = piece_true_error(d, truth)
+            row["true_heading_err_deg"] = round(heading_deg, 1)
+            row["true_pos_err_m"] = round(pos_m, 2)
         rows.append(row)
     return rows
 

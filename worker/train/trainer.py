@@ -8,6 +8,7 @@ import time
 from collections.abc import Callable
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from functools import partial
 from pathlib import Path
 from typing import Any
 
@@ -156,8 +157,9 @@ def extract_features(
     clean = np.empty((n, FEATURE_DIM), np.float16)
     aug = np.empty((n * copies, FEATURE_DIM), np.float16)
 
-    def load(s: int) -> tuple[int, torch.Tensor]:
-        return load_batch(frames, s, batch_size, copies, input_hw, rng)
+    load = partial(
+        load_batch, frames, batch_size=batch_size, copies=copies, input_hw=input_hw, rng=rng
+    )
 
     # The next batch is read, augmented and preprocessed on a thread (JPEG decoding and most of
     # numpy/OpenCV release the GIL) while the backbone runs on this one. Batches are prepared in
