@@ -58,6 +58,41 @@ def trusted_keyframes(xy: np.ndarray, uv: np.ndarray) -> np.ndarray:
     return ~bad
 
 
+UNTRUSTED_REASON = "placed, but its path moves against the camera's heading: labels nothing"
+
+
+def untrusted_spans(doc: dict[str, Any]) -> list[dict[str, Any]]:
+    """The video time spans of placed pieces that label nothing by ``trusted_keyframes``: each run
+    of dropped keyframes (a whole piece when fewer than 2 are left), so the store page can say
+    which stretches an accept leaves out and why (re-recording them helps; moving the piece does
+    not). Frames of such a span may still be bridged from the pieces on either side."""
+    fps = {r["run_id"]: float(r["fps"]) for r in doc["runs"]}
+    out: list[dict[str, Any]] = []
+    for d in doc["pieces"]:
+        if d.get("placement") is None or d["run_id"] not in fps:
+            continue
+        p = piece_from_doc(d)
+        keep = trusted_keyframes(p.xy, p.uv)
+        if keep.sum() < 2:
+            keep[:] = False
+        k = 0
+        while k < len(keep):
+            if keep[k]:
+                k += 1
+                continue
+            j = k
+            while j + 1 < len(keep) and not keep[j + 1]:
+                j += 1
+            a, b, r = int(p.frames[k]), int(p.frames[j]), fps[d["run_id"]]
+            out.append(
+                {"run_id": d["run_id"], "piece": d["id"], "frames": [a, b + 1],
+                 "start_s": round(a / r, 2), "end_s": round((b + 1) / r, 2),
+                 "reason": UNTRUSTED_REASON}
+            )  # fmt: skip
+            k = j + 1
+    return out
+
+
 def frame_poses(doc: dict[str, Any], run_id: str) -> dict[str, np.ndarray]:
     """x, y, u, v and `valid` for every video frame of one run."""
     run = next(r for r in doc["runs"] if r["run_id"] == run_id)

@@ -20,7 +20,13 @@ from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from backend.core.settings import Settings
-from backend.domain.labels import LABEL_FPS, MIN_TRAIN_FRAMES, LabelTally, tally_labels
+from backend.domain.labels import (
+    LABEL_FPS,
+    MIN_TRAIN_FRAMES,
+    LabelTally,
+    tally_labels,
+    untrusted_spans,
+)
 from backend.domain.placement import Nudge, misfit, misfit_text, set_points
 from backend.domain.placement import nudge_piece as domain_nudge_piece
 from backend.domain.planfit import PlanGrids, rechain_after, settle_points
@@ -244,6 +250,7 @@ def store_placement(db: Session, settings: Settings, store_id: str) -> dict[str,
     runs: list[dict[str, Any]] = []
     pieces: list[dict[str, Any]] = []
     spans: list[dict[str, Any]] = []
+    dropped: list[dict[str, Any]] = []
     spec = get_store_spec(db, store_id)
     tally = LabelTally()
     for mv, doc in placement_docs(db, settings, store_id):
@@ -259,6 +266,7 @@ def store_placement(db: Session, settings: Settings, store_id: str) -> dict[str,
             for r in doc["runs"]
         ]
         spans += doc["unplaced_spans"]
+        dropped += untrusted_spans(doc)
         for d in doc["pieces"]:
             pl = d.get("placement") or d.get("candidate")
             path = None
@@ -287,6 +295,8 @@ def store_placement(db: Session, settings: Settings, store_id: str) -> dict[str,
         "runs": runs,
         "pieces": pieces,
         "unplaced_spans": spans,
+        # placed stretches the labels leave out (backend.domain.labels.trusted_keyframes)
+        "unlabelled_spans": dropped,
         # what an accept now would label, and what training needs (the accept is refused below it)
         "labelled_frames": tally.total(),
         "label_fps": LABEL_FPS,

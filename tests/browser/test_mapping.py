@@ -248,3 +248,53 @@ def test_admin_turns_and_drags_a_piece_and_switches_the_model(
     second.get_by_role("button", name="Activate version browser-second").click()
     expect(second).to_have_attribute("data-active", "true")
     expect(page.get_by_test_id("provisional-model")).to_have_count(0)
+
+
+@pytest.fixture
+def mapped_tail_back(stack: Stack) -> Iterator[str]:
+    """A mapped video whose one piece is placed but whose last 5 keyframes run back the way the
+    cart came while the camera keeps looking ahead (SfM's path wrong at a piece's end)."""
+    url = stack.settings.sqlalchemy_url
+    piece = _mapped_piece(stack)
+    with session_scope(url) as db:
+        mv = MappingVideo(
+            store_id=STORE_ID,
+            sha256="c" * 64,
+            size_bytes=1,
+            original_name="tail.mp4",
+            storage_path=f"mapping/{STORE_ID}/tail.mp4",
+            state=MappingState.mapped.value,
+            summary={"pieces": 1, "placed": 1},
+        )
+        db.add(mv)
+        db.flush()
+        mv_id = mv.id
+        f = placement_file(stack.settings, mv)
+    xy = np.asarray(piece["xy"])
+    xy[-5:] = 2 * xy[-6] - xy[-5:]  # the tail mirrored back through the keyframe before it
+    pl = piece["candidate"]
+    piece.update(
+        {"id": f"{mv_id}.0", "run_id": mv_id, "xy": xy.tolist(), "placement": pl,
+         "status": "placed"}
+    )  # fmt: skip
+    last = int(piece["frames"][-1]) + 1
+    run = {"run_id": mv_id, "video": "tail.mp4", "fps": 10.0, "n_frames": last, "width": 320,
+           "height": 240, "keyframes": len(xy), "depth": True}  # fmt: skip
+    f.parent.mkdir(parents=True, exist_ok=True)
+    f.write_text(json.dumps({"version": 1, "runs": [run], "pieces": [piece], "unplaced_spans": []}))
+    yield f"{piece['frames'][-5] / 10:.1f}–{last / 10:.1f} s"
+    with session_scope(url) as db:
+        db.execute(delete(MappingVideo).where(MappingVideo.id == mv_id))
+    f.unlink(missing_ok=True)
+
+
+def test_admin_sees_which_placed_stretch_labels_nothing(
+    page: Page, stack: Stack, mapped_tail_back: str
+) -> None:
+    """The store page lists the stretch with its video and time, and says that re-recording it
+    helps and moving the piece does not."""
+    page.goto(f"/stores/{STORE_ID}/mapping")
+    item = page.get_by_test_id("unlabelled").locator("li")
+    expect(item).to_have_count(1)
+    expect(item).to_have_text(f"tail.mp4: {mapped_tail_back}")
+    expect(page.get_by_text("Moving the piece does not help")).to_be_visible()

@@ -31,6 +31,8 @@ interface Span {
 interface MappingDoc {
   pieces: Piece[];
   unplaced_spans: Span[];
+  // placed stretches the labels leave out: the path moves against the camera's heading
+  unlabelled_spans: Span[];
   // what an accept now would label, and the least training takes (the API refuses fewer)
   labelled_frames: number;
   label_fps: number;
@@ -472,6 +474,21 @@ export function MappingPage({ id }: { id: string }) {
           <ul data-testid="unplaced">
             {doc.data.unplaced_spans.map((sp, i) => (
               <li key={i}>{videoName(sp.run_id)}: {fmtNum(sp.start_s, 1)}–{fmtNum(sp.end_s, 1)} s, {sp.reason}</li>
+            ))}
+          </ul>
+        </Panel>
+      )}
+      {doc.state === "ok" && doc.data.unlabelled_spans.length > 0 && (
+        <Panel title="Stretches placed but not labelled">
+          <p class="muted">
+            Structure from Motion gave these stretches a path that runs against where the camera
+            looks, which a cart does not do: the accept leaves their keyframes out (frames there are
+            bridged from the pieces on either side when the gap is short). Moving the piece does not
+            help; re-recording the stretch does.
+          </p>
+          <ul data-testid="unlabelled">
+            {doc.data.unlabelled_spans.map((sp, i) => (
+              <li key={i}>{videoName(sp.run_id)}: {fmtNum(sp.start_s, 1)}–{fmtNum(sp.end_s, 1)} s</li>
             ))}
           </ul>
         </Panel>
