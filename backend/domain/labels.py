@@ -17,7 +17,7 @@ from typing import Any
 
 import numpy as np
 
-from backend.domain.placement import heading_vs_travel_deg, piece_from_doc
+from backend.domain.placement import heading_vs_travel_deg, piece_from_doc, true_runs
 from backend.domain.spec import StoreSpec
 from backend.domain.zones import zone_of
 
@@ -75,21 +75,12 @@ def untrusted_spans(doc: dict[str, Any]) -> list[dict[str, Any]]:
         keep = trusted_keyframes(p.xy, p.uv)
         if keep.sum() < 2:
             keep[:] = False
-        k = 0
-        while k < len(keep):
-            if keep[k]:
-                k += 1
-                continue
-            j = k
-            while j + 1 < len(keep) and not keep[j + 1]:
-                j += 1
-            a, b, r = int(p.frames[k]), int(p.frames[j]), fps[d["run_id"]]
+        for k, j in true_runs(~keep):
+            a, b, r = int(p.frames[k]), int(p.frames[j]) + 1, fps[d["run_id"]]
             out.append(
-                {"run_id": d["run_id"], "piece": d["id"], "frames": [a, b + 1],
-                 "start_s": round(a / r, 2), "end_s": round((b + 1) / r, 2),
-                 "reason": UNTRUSTED_REASON}
+                {"run_id": d["run_id"], "piece": d["id"], "frames": [a, b],
+                 "start_s": round(a / r, 2), "end_s": round(b / r, 2), "reason": UNTRUSTED_REASON}
             )  # fmt: skip
-            k = j + 1
     return out
 
 

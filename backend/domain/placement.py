@@ -81,6 +81,13 @@ def fit_points(piece: Piece, pairs: list[tuple[int, float, float]]) -> Placement
     return Placement(s * R, t, "points", nan, nan, nan, nan, res)
 
 
+def true_runs(mask: np.ndarray) -> list[tuple[int, int]]:
+    """(first, last) index of every run of consecutive True values in ``mask``, in order."""
+    m = np.r_[False, np.asarray(mask, bool), False]
+    edges = np.flatnonzero(m[1:] != m[:-1])
+    return [(int(a), int(b) - 1) for a, b in zip(edges[::2], edges[1::2], strict=True)]
+
+
 def heading_vs_travel_deg(xy: np.ndarray, uv: np.ndarray, chord_m: float = 0.4) -> np.ndarray:
     """Per keyframe of a path, the angle (deg, 0-180) between the camera's heading and the
     direction the path moves there: the chord from the keyframes about ``chord_m / 2`` before to

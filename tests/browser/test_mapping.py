@@ -90,26 +90,33 @@ def _mapped_piece(stack: Stack) -> dict[str, Any]:
     }
 
 
-@pytest.fixture
-def mapped(stack: Stack, model_dir: Path | None, tmp_path: Path) -> Iterator[dict[str, Any]]:
-    """A mapped video with one piece, and two model versions (the second not active)."""
-    url = stack.settings.sqlalchemy_url
-    piece = _mapped_piece(stack)
-    with session_scope(url) as db:
+def _add_mapped_video(stack: Stack, name: str, sha: str, placed: int) -> tuple[str, Path]:
+    """A mapped video row of the stack's store with one piece; (its id, its placement file to
+    write, its folder made)."""
+    with session_scope(stack.settings.sqlalchemy_url) as db:
         mv = MappingVideo(
             store_id=STORE_ID,
-            sha256="b" * 64,
+            sha256=sha * 64,
             size_bytes=1,
-            original_name="walk.mp4",
-            storage_path=f"mapping/{STORE_ID}/walk.mp4",
+            original_name=name,
+            storage_path=f"mapping/{STORE_ID}/{name}",
             state=MappingState.mapped.value,
-            summary={"pieces": 1, "placed": int(piece["status"] == "placed")},
+            summary={"pieces": 1, "placed": placed},
         )
         db.add(mv)
         db.flush()
         mv_id = mv.id
         f = placement_file(stack.settings, mv)
     f.parent.mkdir(parents=True, exist_ok=True)
+    return mv_id, f
+
+
+@pytest.fixture
+def mapped(stack: Stack, model_dir: Path | None, tmp_path: Path) -> Iterator[dict[str, Any]]:
+    """A mapped video with one piece, and two model versions (the second not active)."""
+    url = stack.settings.sqlalchemy_url
+    piece = _mapped_piece(stack)
+    mv_id, f = _add_mapped_video(stack, "walk.mp4", "b", int(piece["status"] == "placed"))
     f.write_text(json.dumps({"version": 1, "runs": [], "pieces": [piece], "unplaced_spans": []}))
     with session_scope(url, writes=False) as db:
         before = get_active_model_version(db, store_id=STORE_ID)
@@ -256,20 +263,7 @@ def mapped_tail_back(stack: Stack) -> Iterator[str]:
     cart came while the camera keeps looking ahead (SfM's path wrong at a piece's end)."""
     url = stack.settings.sqlalchemy_url
     piece = _mapped_piece(stack)
-    with session_scope(url) as db:
-        mv = MappingVideo(
-            store_id=STORE_ID,
-            sha256="c" * 64,
-            size_bytes=1,
-            original_name="tail.mp4",
-            storage_path=f"mapping/{STORE_ID}/tail.mp4",
-            state=MappingState.mapped.value,
-            summary={"pieces": 1, "placed": 1},
-        )
-        db.add(mv)
-        db.flush()
-        mv_id = mv.id
-        f = placement_file(stack.settings, mv)
+    mv_id, f = _add_mapped_video(stack, "tail.mp4", "c", 1)
     xy = np.asarray(piece["xy"])
     xy[-5:] = 2 * xy[-6] - xy[-5:]  # the tail mirrored back through the keyframe before it
     pl = piece["candidate"]
@@ -280,7 +274,6 @@ def mapped_tail_back(stack: Stack) -> Iterator[str]:
     last = int(piece["frames"][-1]) + 1
     run = {"run_id": mv_id, "video": "tail.mp4", "fps": 10.0, "n_frames": last, "width": 320,
            "height": 240, "keyframes": len(xy), "depth": True}  # fmt: skip
-    f.parent.mkdir(parents=True, exist_ok=True)
     f.write_text(json.dumps({"version": 1, "runs": [run], "pieces": [piece], "unplaced_spans": []}))
     yield f"{piece['frames'][-5] / 10:.1f}–{last / 10:.1f} s"
     with session_scope(url) as db:

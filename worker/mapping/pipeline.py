@@ -14,6 +14,7 @@ from typing import Any
 
 import numpy as np
 
+from backend.domain.placement import true_runs
 from backend.domain.planfit import (
     RULES,
     PlacementRules,
@@ -159,16 +160,8 @@ def _map_runs(
                 for a, b, why in dropped:
                     unplaced.append(_span(run_id, a, b, fps, why))
             # keyframes no sub-model kept: report their spans
-            k = 0
-            while k < len(fr):
-                if covered[k]:
-                    k += 1
-                    continue
-                j = k
-                while j + 1 < len(fr) and not covered[j + 1]:
-                    j += 1
+            for k, j in true_runs(~covered):
                 unplaced.append(_span(run_id, fr[k], fr[j] + 1, fps, "not reconstructed"))
-                k = j + 1
         run_pieces.sort(key=lambda p: int(p.frames[0]))
         progress("place", base + 0.95 / n_total)
         scans: list[np.ndarray | None] = []
