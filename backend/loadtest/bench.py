@@ -109,11 +109,21 @@ async def _signed_in(url: str, creds: tuple[str | None, str | None]) -> Auth:
 
 
 async def _dashboard_user(
-    url: str, auth: Auth, store: str, days: list[date], until: float, stats: Stats
+    url: str,
+    auth: Auth,
+    store: str,
+    days: list[date],
+    until: float,
+    stats: Stats,
+    user: tuple[int, int],
 ) -> None:
+    """One manager going round the dashboard's panels; user i of n starts i/n of the way round
+    (people do not all open the same panel first, and a short run still reaches every one)."""
     async with httpx.AsyncClient(base_url=url, timeout=30, cookies=auth[0]) as client:
         while time.monotonic() < until:
-            for name, path, params in _dashboard_requests(store, days):
+            panels = _dashboard_requests(store, days)
+            k = user[0] * len(panels) // max(1, user[1])
+            for name, path, params in panels[k:] + panels[:k]:
                 if time.monotonic() >= until:
                     return
                 t0 = time.perf_counter()
@@ -175,7 +185,9 @@ async def _run(
     viewing = await _signed_in(url, viewer)
     uploading = await _signed_in(url, uploader)
     until = time.monotonic() + duration
-    tasks = [_dashboard_user(url, viewing, store, days, until, stats) for _ in range(users)]
+    tasks = [
+        _dashboard_user(url, viewing, store, days, until, stats, (i, users)) for i in range(users)
+    ]
     tasks += [_uploader(url, uploading, store, video, until, stats) for _ in range(uploads)]
     await asyncio.gather(*tasks, _memory(pid, until, mem))
     return stats, mem
