@@ -175,3 +175,15 @@ def test_keyframes_whose_path_runs_against_the_camera_label_nothing() -> None:
     assert err.max() < 0.05, err.max()
     still = np.zeros((10, 2))
     assert trusted_keyframes(still, np.tile([0.0, 1.0], (10, 1))).all()
+
+
+def test_the_spans_left_out_are_the_runs_of_the_mask() -> None:
+    """The runs of keyframes the map job reports as not reconstructed (and the labels as
+    untrusted): first and last index of each, none for an empty or all-false mask."""
+    from backend.domain.placement import true_runs
+
+    m = np.array([1, 1, 0, 0, 1, 0, 1, 1, 1], bool)
+    assert true_runs(m) == [(0, 1), (4, 4), (6, 8)]
+    assert true_runs(~m) == [(2, 3), (5, 5)]
+    assert true_runs(np.zeros(4, bool)) == [] and true_runs(np.zeros(0, bool)) == []
+    assert true_runs(np.ones(3, bool)) == [(0, 2)]
