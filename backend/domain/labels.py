@@ -58,6 +58,13 @@ def trusted_keyframes(xy: np.ndarray, uv: np.ndarray) -> np.ndarray:
     return ~bad
 
 
+def labelling_keyframes(xy: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """The keyframes of a placed piece that label frames: its ``trusted_keyframes``, or none
+    when fewer than 2 are left (nothing to interpolate between)."""
+    keep = trusted_keyframes(xy, uv)
+    return keep if keep.sum() >= 2 else np.zeros_like(keep)
+
+
 UNTRUSTED_REASON = "placed, but its path moves against the camera's heading: labels nothing"
 
 
@@ -72,9 +79,7 @@ def untrusted_spans(doc: dict[str, Any]) -> list[dict[str, Any]]:
         if d.get("placement") is None or d["run_id"] not in fps:
             continue
         p = piece_from_doc(d)
-        keep = trusted_keyframes(p.xy, p.uv)
-        if keep.sum() < 2:
-            keep[:] = False
+        keep = labelling_keyframes(p.xy, p.uv)
         for k, j in true_runs(~keep):
             a, b, r = int(p.frames[k]), int(p.frames[j]) + 1, fps[d["run_id"]]
             out.append(
@@ -95,8 +100,8 @@ def frame_poses(doc: dict[str, Any], run_id: str) -> dict[str, np.ndarray]:
         if d["run_id"] != run_id or d.get("placement") is None:
             continue
         p = piece_from_doc(d)
-        keep = trusted_keyframes(p.xy, p.uv)
-        if keep.sum() < 2:
+        keep = labelling_keyframes(p.xy, p.uv)
+        if not keep.any():
             continue
         R, t = np.asarray(d["placement"]["R"]), np.asarray(d["placement"]["t"])
         xy = p.xy[keep] @ R.T + t
