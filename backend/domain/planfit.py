@@ -106,6 +106,9 @@ RECHAIN_MIN_PATH_M = 2.0
 # worker/sweeps/plan_fit.py on the egocart tour train-00 (validation): 1.00 on its own plan, 0.68
 # on the crosswise layout's, 0.60 on a random layout's (seed 1); about the middle
 MIN_PLAN_FIT = 0.85
+# a chained search takes, of the poses costing at most this more than its cheapest, the one
+# nearest where its anchor ended (``tie_pose``)
+CHAIN_TIE_COST = 0.0
 # An admin's points say where a piece is, not to the degree how it is turned: a click lands a
 # couple of decimetres from where the keyframe was (``CLICK_SIGMA_M``), and over a short piece that
 # turns it by tens of degrees (on make demo's store, 15 pieces of 0.7-2.3 s placed from the
@@ -140,6 +143,7 @@ class PlacementRules:
     search_conflict_m: float = RECHAIN_SEARCH_CONFLICT_M
     chain_max_cost: float = CHAIN_MAX_COST
     points_settle_m: float = POINTS_SETTLE_M  # 0: an admin's points place a piece as they fit
+    tie_cost: float = CHAIN_TIE_COST  # 0: a chained search takes its cheapest pose (``tie_pose``)
 
     def anchors(self, cost: float | None) -> bool:
         """Whether the later pieces of a run may be chained from a placed piece of this cost
@@ -322,12 +326,17 @@ def search(
     heading: tuple[float, float] | None = None,
     uv0: np.ndarray | None = None,
     alternatives: int = ALTERNATIVES,
+    tie_cost: float = 0.0,
 ) -> Placement:
     """Best rigid pose of a piece: its first keyframe within ``radius`` of ``anchor`` (or anywhere).
 
     ``heading`` = (angle, tolerance) in radians, with ``uv0`` the piece's first heading in its own
     frame: only turns that put that heading within the tolerance of the angle are tried (a cart
-    cannot turn far in the seconds between two pieces of one run)."""
+    cannot turn far in the seconds between two pieces of one run).
+
+    ``tie_cost`` > 0 with an ``anchor``: of the refined poses of distinct places (a metre apart)
+    that cost at most this more than the best, the one whose first keyframe is nearest the anchor
+    is taken (``tie_pose``); the look-alike margin is the best pose's, as without it."""
     Pc, Sc = _sub(xy, 60), _sub(scan, 300)
     if anchor is not None:
         step = 0.1 if radius <= 1.5 else 0.2
@@ -385,7 +394,47 @@ def search(
             break
     if math.isfinite(best_alt):
         margin = best_alt - c_ref
+    if tie_cost > 0 and anchor is not None:
+        th1, tx1, ty1 = tie_pose(g, xy, scan, best_per_theta, refined[0], anchor, tie_cost)
+        R1, t1 = _rot(th1), np.array([tx1, ty1])
+        c1, b1, s1 = score_pose(g, xy, scan, R1, t1)
     return Placement(R1, t1, method, c1, b1, s1, margin)
+
+
+def tie_pose(
+    g: PlanGrids,
+    xy: np.ndarray,
+    scan: np.ndarray,
+    coarse: list[tuple[float, float, float, float]],
+    best: tuple[float, float, float, float],
+    anchor: tuple[float, float],
+    tie_cost: float,
+    places: int = 8,
+) -> tuple[float, float, float]:
+    """Where the plan cannot tell poses apart, the cart's motion does: of the best refined pose
+    and the refined best coarse pose of up to ``places`` other places (each a metre from the
+    others, in coarse-cost order), those costing at most ``tie_cost`` more than the cheapest, the
+    one whose first keyframe is nearest ``anchor``; (angle, tx, ty).
+
+    Why: along a straight corridor every shift costs about the same, and a coarse pose that
+    happens to sit on the 3 deg / 0.2 m lattice beats the true one before refinement. On the
+    seed-15 layout a 22 m corridor piece chained across a 1.9 s gap was placed 2.8 m along the
+    corridor from where its anchor ended, at a refined cost of 0.0604 against 0.0602 at the truth."""
+    cands = [best]
+    seen = [xy @ _rot(best[1]).T + np.array(best[2:])]
+    for c, th, tx, ty in coarse:
+        W = xy @ _rot(th).T + np.array([tx, ty])
+        if any(np.mean(np.linalg.norm(W - A, axis=1)) <= 1.0 for A in seen):
+            continue
+        seen.append(W)
+        cands.append(_refine(g, xy, scan, c, th, tx, ty))
+        if len(cands) > places:
+            break
+    c_min = min(c[0] for c in cands)
+    a = np.asarray(anchor, np.float64)
+    near = [c for c in cands if c[0] <= c_min + tie_cost]
+    pick = min(near, key=lambda c: float(np.linalg.norm(_rot(c[1]) @ xy[0] + c[2:] - a)))
+    return pick[1], pick[2], pick[3]
 
 
 def _refine(
@@ -476,14 +525,14 @@ def _anchored(
     anchor = (float(at[0]), float(at[1]))
     facing = (math.atan2(heading[1], heading[0]), tol)
     alts = rules.alternatives if r > rules.fair_radius_m else 0
-    pl = search(g, xy, scan, anchor, r, method, facing, uv0, alts)
+    pl = search(g, xy, scan, anchor, r, method, facing, uv0, alts, rules.tie_cost)
     wide_m = rules.wide_m
     if pl.cost > rules.recheck_cost and wide_m > 0:
         # a poor fit near the anchor: the anchor piece's end may have drifted (scale creeps
         # down a long aisle). Look wider; take a clearly better pose there, and leave the piece
         # to the admin when it is not clear.
         alts = rules.alternatives if r + wide_m > rules.wide_fair_radius_m else 0
-        wide = search(g, xy, scan, anchor, r + wide_m, method, facing, uv0, alts)
+        wide = search(g, xy, scan, anchor, r + wide_m, method, facing, uv0, alts, rules.tie_cost)
         if wide.cost < pl.cost - 1e-6:  # a better pose further off
             if not accepted(wide, rules.min_margin):  # ... but not a clear one
                 wide.margin = min(wide.margin, 0.0)

@@ -556,3 +556,37 @@ def test_the_plan_turns_a_short_piece_the_admins_clicks_turned(world) -> None:  
     placed = lxy @ np.asarray(d["placement"]["R"]).T + np.asarray(d["placement"]["t"])
     assert np.linalg.norm(placed - truth, axis=1).mean() < 0.06
     assert _heading_error_deg(d, luv, np.c_[smp["u"], smp["v"]]) < 1.0
+
+
+def test_of_poses_the_plan_cannot_tell_apart_the_one_nearest_the_anchor_is_taken(world) -> None:  # type: ignore[no-untyped-def]
+    """Of the refined poses of distinct places that cost at most ``tie_cost`` more than the
+    cheapest, a chained search takes the one whose start is nearest where the previous piece
+    ended (``tie_pose``), whichever the coarse lattice ranked first; a pose that fits clearly
+    better wins wherever the anchor is. (The demo store's aisles show their ends to the depth
+    scan, so a shift along one costs more here than along the seed-15 layout's back corridor,
+    where a 2.8 m shift cost 0.0002 more than the truth: the tolerance is widened to match.)"""
+    from backend.domain.planfit import _refine, _rot, score_pose, tie_pose
+    from worker.sim.store import aisle_centre_x
+
+    _spec, planner, grids, rend = world
+    x = aisle_centre_x(2)
+    smp = drive(planner, (x, 6.5), np.pi / 2, [[(x, 9.5)]])
+    truth, lxy, luv, depths = _piece(smp, rend, th=0.0, shift=(0.0, 0.0))
+    scan = scan_points(lxy, luv, depths, CAM)
+    true_t = truth[0] - lxy[0]
+    shifted_t = true_t + np.array([0.0, 2.0])  # 2 m further up the aisle
+    c_true = score_pose(grids, lxy, scan, np.eye(2), true_t)[0]
+    c_shift = score_pose(grids, lxy, scan, np.eye(2), shifted_t)[0]
+    assert c_true < c_shift < c_true + 0.2, (c_true, c_shift)
+    coarse = [(c_shift, 0.0, *shifted_t), (c_true, 0.0, *true_t)]  # the shifted one ranked first
+    best = _refine(grids, lxy, scan, *coarse[0])
+
+    def start(anchor: np.ndarray, tie_cost: float) -> np.ndarray:
+        th, tx, ty = tie_pose(grids, lxy, scan, coarse, best, tuple(anchor), tie_cost)
+        return _rot(th) @ lxy[0] + np.array([tx, ty])
+
+    up = truth[0] + np.array([0.0, 2.1])
+    assert np.linalg.norm(start(truth[0], 0.2) - truth[0]) < 0.3
+    assert np.linalg.norm(start(up, 0.2) - (truth[0] + [0.0, 2.0])) < 0.3
+    # a tolerance below the cost gap: the true pose, though the anchor is up the aisle
+    assert np.linalg.norm(start(up, 0.5 * (c_shift - c_true)) - truth[0]) < 0.3
