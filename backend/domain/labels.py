@@ -6,8 +6,10 @@ A pose for every video frame: within a piece, poses between keyframes are interp
 index (position linearly, heading along the shorter arc). Between two placed pieces of the same
 run a gap of at most ``MAX_GAP_S`` (a stop or a turn on the spot, where SfM usually breaks) is
 bridged the same way; longer gaps and unplaced pieces stay unlabelled. Keyframes where a piece's
-path moves against its camera's heading are left out first (``trusted_keyframes``). Frames are then sampled at
-``LABEL_FPS`` and those outside every zone of the store's zone map are dropped.
+path moves against its camera's heading are left out first (``trusted_keyframes``), and a piece
+is split where SfM registered nothing for longer than ``MAX_GAP_S`` while the cart moved
+(``labelling_stretches``), as if it were two pieces. Frames are then sampled at ``LABEL_FPS``
+and those outside every zone of the store's zone map are dropped.
 """
 
 from __future__ import annotations
@@ -22,6 +24,9 @@ from backend.domain.spec import StoreSpec
 from backend.domain.zones import zone_of
 
 MAX_GAP_S = 4.0
+# inside a piece, keyframes more than MAX_GAP_S apart that are also this far apart on the floor
+# are a break, not a stop (``labelling_stretches``)
+MAX_GAP_MOVE_M = 0.5
 # a keyframe whose path moves more than this away from where its camera looks labels nothing
 # (``trusted_keyframes``)
 MAX_BACKWARD_DEG = 90.0
@@ -58,33 +63,67 @@ def trusted_keyframes(xy: np.ndarray, uv: np.ndarray) -> np.ndarray:
     return ~bad
 
 
-def labelling_keyframes(xy: np.ndarray, uv: np.ndarray) -> np.ndarray:
-    """The keyframes of a placed piece that label frames: its ``trusted_keyframes``, or none
-    when fewer than 2 are left (nothing to interpolate between)."""
+def labelling_stretches(
+    frames: np.ndarray, xy: np.ndarray, uv: np.ndarray, fps: float
+) -> list[np.ndarray]:
+    """The keyframes of a placed piece that label frames, as index arrays, each stretch
+    interpolated on its own: its ``trusted_keyframes`` (none when fewer than 2 are left), split
+    where SfM registered no keyframe for more than ``MAX_GAP_S`` while the path moved more than
+    ``MAX_GAP_MOVE_M`` (``keyframe_breaks``); a stretch of one keyframe labels nothing.
+
+    Such a break is a gap between pieces in all but name, so it is treated like one longer than
+    ``MAX_GAP_S``: not bridged. On the seed-15 layout (validation) the one such break of 408
+    pieces was a tour's last keyframe, registered 6 s after the one before and 8.9 m from it
+    (the cart went 2.7 m round a corner): it and the 6 s interpolated towards it were up to
+    8.3 m off. Stops (the path still, keyframes 4-10 s apart on the trips) are no break."""
     keep = trusted_keyframes(xy, uv)
-    return keep if keep.sum() >= 2 else np.zeros_like(keep)
+    idx = np.flatnonzero(keep)
+    if len(idx) < 2:
+        return []
+    cut = keyframe_breaks(frames[idx], xy[idx], fps)
+    return [part for part in np.split(idx, cut + 1) if len(part) >= 2]
+
+
+def keyframe_breaks(frames: np.ndarray, xy: np.ndarray, fps: float) -> np.ndarray:
+    """Positions k where keyframes k and k + 1 are more than ``MAX_GAP_S`` apart in time and
+    more than ``MAX_GAP_MOVE_M`` apart on the floor (SfM registered nothing while the cart
+    moved)."""
+    if len(frames) < 2:
+        return np.zeros(0, np.int64)
+    dt = np.diff(np.asarray(frames, np.float64)) / fps
+    moved = np.linalg.norm(np.diff(np.asarray(xy, np.float64), axis=0), axis=1)
+    return np.flatnonzero((dt > MAX_GAP_S) & (moved > MAX_GAP_MOVE_M))
 
 
 UNTRUSTED_REASON = "placed, but its path moves against the camera's heading: labels nothing"
+BREAK_REASON = "placed, but SfM registered nothing here while the cart moved: labels nothing"
 
 
 def untrusted_spans(doc: dict[str, Any]) -> list[dict[str, Any]]:
-    """The video time spans of placed pieces that label nothing by ``trusted_keyframes``: each run
-    of dropped keyframes (a whole piece when fewer than 2 are left), so the store page can say
-    which stretches an accept leaves out and why (re-recording them helps; moving the piece does
-    not). Frames of such a span may still be bridged from the pieces on either side."""
+    """The video time spans of placed pieces that label nothing: each run of keyframes that
+    ``trusted_keyframes`` drops (a whole piece when fewer than 2 are left), and each
+    ``keyframe_breaks`` gap with a lone keyframe beyond it, so the store page can say which
+    stretches an accept leaves out and why (re-recording them helps; moving the piece does
+    not). Frames of a dropped run may still be bridged from the pieces on either side."""
     fps = {r["run_id"]: float(r["fps"]) for r in doc["runs"]}
     out: list[dict[str, Any]] = []
     for d in doc["pieces"]:
         if d.get("placement") is None or d["run_id"] not in fps:
             continue
-        p = piece_from_doc(d)
-        keep = labelling_keyframes(p.xy, p.uv)
-        for k, j in true_runs(~keep):
-            a, b, r = int(p.frames[k]), int(p.frames[j]) + 1, fps[d["run_id"]]
+        p, r = piece_from_doc(d), fps[d["run_id"]]
+        trusted = trusted_keyframes(p.xy, p.uv)
+        if trusted.sum() < 2:
+            trusted[:] = False
+        spans = [(k, j, UNTRUSTED_REASON) for k, j in true_runs(~trusted)]
+        idx = np.flatnonzero(trusted)
+        if len(idx) >= 2:
+            for c in keyframe_breaks(p.frames[idx], p.xy[idx], r):
+                spans.append((int(idx[c]), int(idx[c + 1]), BREAK_REASON))
+        for k, j, why in sorted(spans):
+            a, b = int(p.frames[k]), int(p.frames[j]) + 1
             out.append(
                 {"run_id": d["run_id"], "piece": d["id"], "frames": [a, b],
-                 "start_s": round(a / r, 2), "end_s": round(b / r, 2), "reason": UNTRUSTED_REASON}
+                 "start_s": round(a / r, 2), "end_s": round(b / r, 2), "reason": why}
             )  # fmt: skip
     return out
 
@@ -100,15 +139,13 @@ def frame_poses(doc: dict[str, Any], run_id: str) -> dict[str, np.ndarray]:
         if d["run_id"] != run_id or d.get("placement") is None:
             continue
         p = piece_from_doc(d)
-        keep = labelling_keyframes(p.xy, p.uv)
-        if not keep.any():
-            continue
         R, t = np.asarray(d["placement"]["R"]), np.asarray(d["placement"]["t"])
-        xy = p.xy[keep] @ R.T + t
-        uv = p.uv[keep] @ R.T
-        kf_f.append(p.frames[keep])
-        kf_xy.append(xy)
-        kf_th.append(np.unwrap(np.arctan2(uv[:, 1], uv[:, 0])))
+        for keep in labelling_stretches(p.frames, p.xy, p.uv, fps):
+            xy = p.xy[keep] @ R.T + t
+            uv = p.uv[keep] @ R.T
+            kf_f.append(p.frames[keep])
+            kf_xy.append(xy)
+            kf_th.append(np.unwrap(np.arctan2(uv[:, 1], uv[:, 0])))
     out = {k: np.full(n, np.nan) for k in ("x", "y", "u", "v")}
     valid = np.zeros(n, bool)
     if not kf_f:

@@ -60,3 +60,40 @@ def test_a_right_path_has_no_such_stretch(settings: Settings) -> None:
     m = _mapping(settings, tail_back=False)
     assert m["unlabelled_spans"] == []
     assert m["labelled_frames"] == 39  # frames 0, 3, ..., 114 (the last keyframe is 116)
+
+
+def _doc_with_gap(moved_m: float) -> dict[str, object]:
+    """The right path of ``_doc``, then one keyframe more 6 s after the last (frame 176) and
+    ``moved_m`` further up the aisle: SfM registered nothing in between."""
+    doc = _doc(tail_back=False)
+    (piece,) = doc["pieces"]  # type: ignore[attr-defined]
+    last = piece["xy"][-1]
+    piece["xy"].append([last[0], last[1] + moved_m])
+    piece["uv"].append([0.0, 1.0])
+    piece["frames"].append(176)
+    piece["span_s"] = [0.0, 17.6]
+    doc["runs"][0]["n_frames"] = 180  # type: ignore[index]
+    return doc
+
+
+def test_a_lone_keyframe_after_seconds_of_nothing_labels_nothing(settings: Settings) -> None:
+    """On the seed-15 layout a tour's last keyframe came 6 s after the one before it and 8.9 m
+    away (the cart went 2.7 m round a corner): the frames interpolated towards it were metres
+    off. Such a break is not bridged, and the store page says where it is."""
+    demo_store_with_mapped_video(settings, _doc_with_gap(3.0), "trip.mp4")
+    with api(settings) as c:
+        login(c, "admin")
+        m = c.get("/api/stores/demo/mapping").json()
+    (sp,) = m["unlabelled_spans"]
+    assert (sp["start_s"], sp["end_s"]) == (11.6, 17.7) and "registered nothing" in sp["reason"]
+    assert m["labelled_frames"] == 39  # as without the lone keyframe
+
+
+def test_a_stop_inside_a_piece_is_still_labelled(settings: Settings) -> None:
+    """The same 6 s without a keyframe where the cart stood still (shoppers stop): labelled."""
+    demo_store_with_mapped_video(settings, _doc_with_gap(0.05), "trip.mp4")
+    with api(settings) as c:
+        login(c, "admin")
+        m = c.get("/api/stores/demo/mapping").json()
+    assert m["unlabelled_spans"] == []
+    assert m["labelled_frames"] == 59  # frames 0, 3, ..., 174
