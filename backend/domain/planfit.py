@@ -107,8 +107,12 @@ RECHAIN_MIN_PATH_M = 2.0
 # on the crosswise layout's, 0.60 on a random layout's (seed 1); about the middle
 MIN_PLAN_FIT = 0.85
 # a chained search takes, of the poses costing at most this more than its cheapest, the one
-# nearest where its anchor ended (``tie_pose``)
-CHAIN_TIE_COST = 0.0
+# nearest where its anchor ended (``tie_pose``). Chosen by worker/sweeps/chain_trust.py on the
+# seed-15 random layout's 10 mapping videos (held out the session before, validation since,
+# 2026-12-22): misplaced pieces 2 -> 1 (a 22 m corridor piece 2.8 m along the corridor), mean
+# label error 0.091 -> 0.074 m, the same 201 clicks, for 0.002 and 0.005 alike; 0.01 also 1
+# misplaced, 0.4 points fewer frames labelled
+CHAIN_TIE_COST = 0.005
 # An admin's points say where a piece is, not to the degree how it is turned: a click lands a
 # couple of decimetres from where the keyframe was (``CLICK_SIGMA_M``), and over a short piece that
 # turns it by tens of degrees (on make demo's store, 15 pieces of 0.7-2.3 s placed from the

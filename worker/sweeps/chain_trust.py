@@ -42,6 +42,16 @@ swept:
 * ``chain_max_cost``: a chained pose that still costs more than this after the second look waits
   for the admin, whatever its margin (0.12 was chosen: 0 misplaced, 159 clicks instead of 135).
 
+Fourth round (2026-12-22): the random layout of seed 15 (held out the session before, validation
+since), all 10 mapping videos, 408 pieces: 2 misplaced. One, `train-01.39`, a 22 m stretch of the
+back corridor chained across a 1.9 s gap, lay 2.8 m along the corridor from the truth at a refined
+cost of 0.0604 against 0.0602 there (found with `worker.sweeps.label_blame`: its labels cost a
+held-out session 6 frames). The rule swept:
+
+* ``tie_cost``: of a chained search's refined poses within this of the cheapest, the one nearest
+  where the anchor ended (``planfit.tie_pose``); 0.005 was chosen (0.002 the same, 0.01 also 1
+  misplaced with 0.4 points fewer frames labelled).
+
 Use it on validation stores only: the egocart layout's two tours, since the second round the
 seed-11 random layout's, since the third the egocart layout's 10 videos and the seed-12 layout's
 tours. The held-out figures in docs/onboarding.md are the crosswise layout's tours and a random
