@@ -164,6 +164,18 @@ def blame(
     "--keep", type=click.Path(path_type=Path, file_okay=False, exists=True), required=True
 )
 @click.option("--session", "names", multiple=True, required=True)
+@click.option(
+    "--onboarded-model",
+    type=click.Path(path_type=Path, file_okay=False, exists=True),
+    default=None,
+    help="Instead of KEEP/model-onboarded (e.g. another heads' seed).",
+)
+@click.option(
+    "--exact-model",
+    type=click.Path(path_type=Path, file_okay=False, exists=True),
+    default=None,
+    help="Instead of KEEP/model-exact.",
+)
 @click.option("--radius", default=1.5, show_default=True, help="Metres around the true place.")
 @click.option("--heading-deg", default=45.0, show_default=True)
 @click.option("--gap-s", default=2.0, show_default=True)
@@ -174,6 +186,8 @@ def main(
     data: Path,
     keep: Path,
     names: tuple[str, ...],
+    onboarded_model: Path | None,
+    exact_model: Path | None,
     radius: float,
     heading_deg: float,
     gap_s: float,
@@ -192,8 +206,8 @@ def main(
         sess = data / "sessions" / name
         video = next(sess / n for n in ("video.mp4", "video.webm") if (sess / n).exists())
         gt = pq.read_table(sess / "trajectory.parquet").to_pandas()
-        onb = _localize(video, keep / "model-onboarded", sample_fps)
-        ex = _localize(video, keep / "model-exact", sample_fps)
+        onb = _localize(video, onboarded_model or keep / "model-onboarded", sample_fps)
+        ex = _localize(video, exact_model or keep / "model-exact", sample_fps)
         res = blame(labels, exact, gt, onb, ex, doc, radius=radius, heading_deg=heading_deg,
                     gap_s=gap_s, worst=worst)  # fmt: skip
         out[name] = res
