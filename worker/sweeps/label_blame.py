@@ -156,26 +156,15 @@ def blame(
     return out
 
 
+_DIR = click.Path(path_type=Path, file_okay=False, exists=True)
+
+
 @click.command()
-@click.option(
-    "--data", type=click.Path(path_type=Path, file_okay=False, exists=True), required=True
-)
-@click.option(
-    "--keep", type=click.Path(path_type=Path, file_okay=False, exists=True), required=True
-)
+@click.option("--data", type=_DIR, required=True)
+@click.option("--keep", type=_DIR, required=True)
 @click.option("--session", "names", multiple=True, required=True)
-@click.option(
-    "--onboarded-model",
-    type=click.Path(path_type=Path, file_okay=False, exists=True),
-    default=None,
-    help="Instead of KEEP/model-onboarded (e.g. another heads' seed).",
-)
-@click.option(
-    "--exact-model",
-    type=click.Path(path_type=Path, file_okay=False, exists=True),
-    default=None,
-    help="Instead of KEEP/model-exact.",
-)
+@click.option("--onboarded-model", type=_DIR, help="Instead of KEEP/model-onboarded (a seed).")
+@click.option("--exact-model", type=_DIR, help="Instead of KEEP/model-exact.")
 @click.option("--radius", default=1.5, show_default=True, help="Metres around the true place.")
 @click.option("--heading-deg", default=45.0, show_default=True)
 @click.option("--gap-s", default=2.0, show_default=True)
