@@ -137,6 +137,16 @@ export function MappingPage({ id }: { id: string }) {
       ? videos.data.filter((v) => (v.state === "queued" || v.state === "mapping") && v.job_id != null).map((v) => v.job_id as number)
       : [];
   const watched = [...liveVideoJobs, ...(acceptJob && !FINAL.has(acceptJob.state) ? [acceptJob.id] : [])];
+  // a video that left "queued"/"mapping" has its pieces: load them. The video's row says
+  // "mapped" a moment before its job says "succeeded", and once no video is live the polling
+  // below stops, so waiting for the job alone could leave the pieces unloaded (seen in CI)
+  const liveKey = liveVideoJobs.join(",");
+  const wasLive = useRef("");
+  useEffect(() => {
+    const before = wasLive.current ? wasLive.current.split(",").map(Number) : [];
+    if (before.some((j) => !liveVideoJobs.includes(j))) reloadDoc();
+    wasLive.current = liveKey;
+  }, [liveKey]);
   useEffect(() => {
     if (!watched.length) return;
     let alive = true;
