@@ -21,6 +21,7 @@ Numpy and scipy only.
 
 from __future__ import annotations
 
+import itertools
 import math
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -113,6 +114,7 @@ MIN_PLAN_FIT = 0.85
 # label error 0.091 -> 0.074 m, the same 201 clicks, for 0.002 and 0.005 alike; 0.01 also 1
 # misplaced, 0.4 points fewer frames labelled
 CHAIN_TIE_COST = 0.005
+TIE_PLACES = 8  # other places ``tie_pose`` looks at, besides the best one
 # An admin's points say where a piece is, not to the degree how it is turned: a click lands a
 # couple of decimetres from where the keyframe was (``CLICK_SIGMA_M``), and over a short piece that
 # turns it by tens of degrees (on make demo's store, 15 pieces of 0.7-2.3 s placed from the
@@ -379,61 +381,55 @@ def search(
     # Refined like the best one (``alternatives`` of them, each a metre from the others), since
     # a coarse cost against a refined one overstates the margin: on the demo store a piece in a
     # look-alike aisle 5.4 m off passed with a margin of 0.057 over the true pose, whose refined
-    # cost was the same as its own.
-    margin = float("inf")
-    alts: list[np.ndarray] = []
+    # cost was the same as its own. (With alternatives <= 0: the best other place's coarse cost.)
+    # The tie rule (``tie_pose``) looks at up to ``TIE_PLACES`` other places, refined once for both.
+    n_tie = TIE_PLACES if tie_cost > 0 and anchor is not None else 0
+    n_refine = max(alternatives, n_tie)
+    places = list(itertools.islice(_places(xy, best_per_theta, W1), max(n_refine, 1)))
+    others = [_refine(g, xy, scan, *c) for c in places[:n_refine]]
     best_alt = float("inf")
-    for c, th, tx, ty in best_per_theta:
-        W = xy @ _rot(th).T + np.array([tx, ty])
-        if np.mean(np.linalg.norm(W - W1, axis=1)) <= 1.0:
-            continue
-        if alternatives <= 0:
-            best_alt = c
-            break
-        if any(np.mean(np.linalg.norm(W - A, axis=1)) <= 1.0 for A in alts):
-            continue
-        alts.append(W)
-        best_alt = min(best_alt, _refine(g, xy, scan, c, th, tx, ty)[0])
-        if len(alts) >= alternatives:
-            break
-    if math.isfinite(best_alt):
-        margin = best_alt - c_ref
-    if tie_cost > 0 and anchor is not None:
-        th1, tx1, ty1 = tie_pose(g, xy, scan, best_per_theta, refined[0], anchor, tie_cost)
+    if alternatives <= 0 and places:
+        best_alt = places[0][0]
+    elif alternatives > 0:
+        best_alt = min((c[0] for c in others[:alternatives]), default=best_alt)
+    margin = best_alt - c_ref if math.isfinite(best_alt) else float("inf")
+    if n_tie:
+        assert anchor is not None
+        th1, tx1, ty1 = tie_pose(xy, [refined[0], *others[:n_tie]], anchor, tie_cost)
         R1, t1 = _rot(th1), np.array([tx1, ty1])
         c1, b1, s1 = score_pose(g, xy, scan, R1, t1)
     return Placement(R1, t1, method, c1, b1, s1, margin)
 
 
-def tie_pose(
-    g: PlanGrids,
-    xy: np.ndarray,
-    scan: np.ndarray,
-    coarse: list[tuple[float, float, float, float]],
-    best: tuple[float, float, float, float],
-    anchor: tuple[float, float],
-    tie_cost: float,
-    places: int = 8,
-) -> tuple[float, float, float]:
-    """Where the plan cannot tell poses apart, the cart's motion does: of the best refined pose
-    and the refined best coarse pose of up to ``places`` other places (each a metre from the
-    others, in coarse-cost order), those costing at most ``tie_cost`` more than the cheapest, the
-    one whose first keyframe is nearest ``anchor``; (angle, tx, ty).
-
-    Why: along a straight corridor every shift costs about the same, and a coarse pose that
-    happens to sit on the 3 deg / 0.2 m lattice beats the true one before refinement. On the
-    seed-15 layout a 22 m corridor piece chained across a 1.9 s gap was placed 2.8 m along the
-    corridor from where its anchor ended, at a refined cost of 0.0604 against 0.0602 at the truth."""
-    cands = [best]
-    seen = [xy @ _rot(best[1]).T + np.array(best[2:])]
+def _places(
+    xy: np.ndarray, coarse: list[tuple[float, float, float, float]], W0: np.ndarray
+) -> Iterator[tuple[float, float, float, float]]:
+    """The coarse poses (in their order) whose path lies more than a metre (mean) from ``W0``
+    and from every pose yielded before: one per other place."""
+    seen = [W0]
     for c, th, tx, ty in coarse:
         W = xy @ _rot(th).T + np.array([tx, ty])
         if any(np.mean(np.linalg.norm(W - A, axis=1)) <= 1.0 for A in seen):
             continue
         seen.append(W)
-        cands.append(_refine(g, xy, scan, c, th, tx, ty))
-        if len(cands) > places:
-            break
+        yield c, th, tx, ty
+
+
+def tie_pose(
+    xy: np.ndarray,
+    cands: list[tuple[float, float, float, float]],
+    anchor: tuple[float, float],
+    tie_cost: float,
+) -> tuple[float, float, float]:
+    """Where the plan cannot tell poses apart, the cart's motion does: of the refined poses
+    ``cands`` (cost, angle, tx, ty; the best one and the best of each other place, ``_places``)
+    those costing at most ``tie_cost`` more than the cheapest, the one whose first keyframe is
+    nearest ``anchor``; (angle, tx, ty).
+
+    Why: along a straight corridor every shift costs about the same, and a coarse pose that
+    happens to sit on the 3 deg / 0.2 m lattice beats the true one before refinement. On the
+    seed-15 layout a 22 m corridor piece chained across a 1.9 s gap was placed 2.8 m along the
+    corridor from where its anchor ended, at a refined cost of 0.0604 against 0.0602 at the truth."""
     c_min = min(c[0] for c in cands)
     a = np.asarray(anchor, np.float64)
     near = [c for c in cands if c[0] <= c_min + tie_cost]

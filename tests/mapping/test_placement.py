@@ -565,7 +565,7 @@ def test_of_poses_the_plan_cannot_tell_apart_the_one_nearest_the_anchor_is_taken
     better wins wherever the anchor is. (The demo store's aisles show their ends to the depth
     scan, so a shift along one costs more here than along the seed-15 layout's back corridor,
     where a 2.8 m shift cost 0.0002 more than the truth: the tolerance is widened to match.)"""
-    from backend.domain.planfit import _refine, _rot, score_pose, tie_pose
+    from backend.domain.planfit import _places, _refine, _rot, score_pose, tie_pose
     from worker.sim.store import aisle_centre_x
 
     _spec, planner, grids, rend = world
@@ -580,9 +580,12 @@ def test_of_poses_the_plan_cannot_tell_apart_the_one_nearest_the_anchor_is_taken
     assert c_true < c_shift < c_true + 0.2, (c_true, c_shift)
     coarse = [(c_shift, 0.0, *shifted_t), (c_true, 0.0, *true_t)]  # the shifted one ranked first
     best = _refine(grids, lxy, scan, *coarse[0])
+    W_best = lxy @ _rot(best[1]).T + np.array(best[2:])
+    cands = [best, *(_refine(grids, lxy, scan, *c) for c in _places(lxy, coarse, W_best))]
+    assert len(cands) == 2  # the true pose is another place than the refined shifted one
 
     def start(anchor: np.ndarray, tie_cost: float) -> np.ndarray:
-        th, tx, ty = tie_pose(grids, lxy, scan, coarse, best, tuple(anchor), tie_cost)
+        th, tx, ty = tie_pose(lxy, cands, tuple(anchor), tie_cost)
         return _rot(th) @ lxy[0] + np.array([tx, ty])
 
     up = truth[0] + np.array([0.0, 2.1])
