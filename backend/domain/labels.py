@@ -63,6 +63,12 @@ def trusted_keyframes(xy: np.ndarray, uv: np.ndarray) -> np.ndarray:
     return ~bad
 
 
+def _trusted_or_none(xy: np.ndarray, uv: np.ndarray) -> np.ndarray:
+    """``trusted_keyframes``, or none when fewer than 2 are left (nothing to interpolate)."""
+    keep = trusted_keyframes(xy, uv)
+    return keep if keep.sum() >= 2 else np.zeros_like(keep)
+
+
 def labelling_stretches(
     frames: np.ndarray, xy: np.ndarray, uv: np.ndarray, fps: float
 ) -> list[np.ndarray]:
@@ -76,10 +82,7 @@ def labelling_stretches(
     pieces was a tour's last keyframe, registered 6 s after the one before and 8.9 m from it
     (the cart went 2.7 m round a corner): it and the 6 s interpolated towards it were up to
     8.3 m off. Stops (the path still, keyframes 4-10 s apart on the trips) are no break."""
-    keep = trusted_keyframes(xy, uv)
-    idx = np.flatnonzero(keep)
-    if len(idx) < 2:
-        return []
+    idx = np.flatnonzero(_trusted_or_none(xy, uv))
     cut = keyframe_breaks(frames[idx], xy[idx], fps)
     return [part for part in np.split(idx, cut + 1) if len(part) >= 2]
 
@@ -111,14 +114,11 @@ def untrusted_spans(doc: dict[str, Any]) -> list[dict[str, Any]]:
         if d.get("placement") is None or d["run_id"] not in fps:
             continue
         p, r = piece_from_doc(d), fps[d["run_id"]]
-        trusted = trusted_keyframes(p.xy, p.uv)
-        if trusted.sum() < 2:
-            trusted[:] = False
+        trusted = _trusted_or_none(p.xy, p.uv)
         spans = [(k, j, UNTRUSTED_REASON) for k, j in true_runs(~trusted)]
         idx = np.flatnonzero(trusted)
-        if len(idx) >= 2:
-            for c in keyframe_breaks(p.frames[idx], p.xy[idx], r):
-                spans.append((int(idx[c]), int(idx[c + 1]), BREAK_REASON))
+        for c in keyframe_breaks(p.frames[idx], p.xy[idx], r):
+            spans.append((int(idx[c]), int(idx[c + 1]), BREAK_REASON))
         for k, j, why in sorted(spans):
             a, b = int(p.frames[k]), int(p.frames[j]) + 1
             out.append(
