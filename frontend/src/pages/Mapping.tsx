@@ -137,9 +137,9 @@ export function MappingPage({ id }: { id: string }) {
       ? videos.data.filter((v) => (v.state === "queued" || v.state === "mapping") && v.job_id != null).map((v) => v.job_id as number)
       : [];
   const watched = [...liveVideoJobs, ...(acceptJob && !FINAL.has(acceptJob.state) ? [acceptJob.id] : [])];
-  // a video that left "queued"/"mapping" has its pieces: load them. The video's row says
-  // "mapped" a moment before its job says "succeeded", and once no video is live the polling
-  // below stops, so waiting for the job alone could leave the pieces unloaded (seen in CI)
+  // a video that left "queued"/"mapping" has its pieces: load them. The one trigger: the video's
+  // row says "mapped" a moment before its job says "succeeded", and once no video is live the
+  // polling below stops, so waiting for the job could leave the pieces unloaded (seen in CI)
   const liveKey = liveVideoJobs.join(",");
   const wasLive = useRef("");
   useEffect(() => {
@@ -176,8 +176,8 @@ export function MappingPage({ id }: { id: string }) {
           setModelsKey((k) => k + 1);
         }
       }
-      if (liveVideoJobs.length) reloadVideos(); // its state: queued, mapping, mapped or failed
-      if (liveVideoJobs.some((j) => next[j] && FINAL.has(next[j].state))) reloadDoc();
+      // its state: queued, mapping, mapped or failed (the pieces load once it is not live, above)
+      if (liveVideoJobs.length) reloadVideos();
       setPollTick((k) => k + 1);
     }, POLL_MS);
     return () => {
